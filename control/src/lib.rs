@@ -1,0 +1,10 @@
+#![doc = include_str!("../README.md")]
+
+pub mod controller;
+pub mod estimator;
+pub mod metrics;
+pub mod model;
+pub mod params;
+pub mod reference;
+
+pub use params::{EhaParams, ParamError};

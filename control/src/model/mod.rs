@@ -1,0 +1,12 @@
+//! Plant models of the EHA (PLANT.md section 1): the friction law (D.4), the truth model the
+//! simulated rig integrates (PLANT.md 1.2) and the linear design models of Appendices C and D
+//! (as printed with forward Euler, and as exact zero-order-hold discretisations).
+
+pub mod design;
+pub mod friction;
+pub mod nonlinear_d;
+pub mod truth;
+
+pub use design::{AugmentedSof, DesignError, DiscreteModel};
+pub use friction::{FrictionCoefficients, FrictionDrift, FrictionDriftError};
+pub use truth::{PlantState, TruthConfig, TruthError, TruthPlant};
