@@ -1,0 +1,306 @@
+//! The configuration schema. Field names are the TOML keys; units are SI, commands in volts.
+
+use eha_control::EhaParams;
+use eha_control::model::friction::FrictionDrift;
+use eha_control::model::truth::TruthConfig;
+use serde::{Deserialize, Serialize};
+
+/// A whole rig configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Schema version of the file; this build reads 1.
+    pub schema: u32,
+    pub plant: PlantConfig,
+    pub sensor: SensorConfig,
+    pub actuator: ActuatorConfig,
+    #[serde(rename = "loop")]
+    pub control_loop: LoopConfig,
+    pub controller: ControllerConfig,
+    pub estimator: EstimatorConfig,
+    pub reference: ReferenceConfig,
+    pub backend: BackendConfig,
+    pub run: RunConfig,
+}
+
+/// PLANT.md 1.1 and the truth-model options of 1.2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    pub mass: f64,
+    pub piston_area: f64,
+    pub pump_displacement: f64,
+    pub bulk_modulus: f64,
+    pub leakage: f64,
+    pub viscous_friction: f64,
+    pub a1: f64,
+    pub a2: f64,
+    pub a3: f64,
+    pub printed_ts: f64,
+    pub printed_a32: f64,
+    pub printed_b3: f64,
+    pub stroke: f64,
+    pub accumulator_pressure: f64,
+    pub x0: f64,
+    pub substeps: u32,
+    /// Pump-motor time constant [s]; 0 disables the lag.
+    pub motor_lag: f64,
+    pub drift: DriftConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriftConfig {
+    pub amplitude: f64,
+    pub freq_hz: [f64; 3],
+    pub phase: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Encoder resolution [m per count].
+    pub resolution: f64,
+    /// Transport delay in whole periods.
+    pub delay_samples: u32,
+    pub seed: u64,
+    pub noise: NoiseConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseKind {
+    None,
+    Uniform,
+    Gaussian,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    pub kind: NoiseKind,
+    /// Half-width (uniform) or standard deviation (gaussian) [m].
+    pub amplitude: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorConfig {
+    pub max_volts: f64,
+    pub dac_bits: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OverrunPolicy {
+    /// Resume at the next period boundary after an overrun; missed periods are counted.
+    Skip,
+    /// Run the missed periods back to back.
+    CatchUp,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopConfig {
+    pub rate_hz: f64,
+    pub priority: i32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<usize>,
+    pub overrun_policy: OverrunPolicy,
+}
+
+/// Which controller runs, and the gains of every controller (so a switch needs no new file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+    pub hinf_pi_ff: HinfPiFfConfig,
+    pub pid: PidConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    HinfPiFf,
+    Pid,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 2] = [ControllerKind::HinfPiFf, ControllerKind::Pid];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::HinfPiFf => "hinf_pi_ff",
+            ControllerKind::Pid => "pid",
+        }
+    }
+
+    /// Parses a controller name as given on a command line.
+    pub fn from_name(name: &str) -> Result<Self, crate::ConfigError> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == name)
+            .ok_or_else(|| crate::ConfigError::Invalid {
+                origin: "command line".into(),
+                field: "controller".into(),
+                value: format!("{name:?}"),
+                expected: format!("one of {}", Self::ALL.map(|k| k.name()).join(", ")),
+            })
+    }
+}
+
+/// (C.10) gains: u = Kp e_k + Ki sum e_i + Kff G (r_{k-1} - r_k).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HinfPiFfConfig {
+    pub kp: f64,
+    pub ki: f64,
+    pub kff: f64,
+    pub g: f64,
+    pub anti_windup: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidConfig {
+    pub kp: f64,
+    pub ki: f64,
+    pub kd: f64,
+    pub derivative_filter_hz: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// Process noise variances of (x, v, a) per period.
+    pub q: [f64; 3],
+    /// Measurement variance [m^2]; `None`: resolution^2 / 12 plus the configured noise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r: Option<f64>,
+}
+
+/// The reference signal (PLANT.md section 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReferenceConfig {
+    /// (D.4) scaled: 0.2 gives the 0.02 m version.
+    D4 { scale: f64 },
+    /// Steps `[time, level]` with quintic ramps of `ramp` seconds.
+    QuasiStep { steps: Vec<[f64; 2]>, ramp: f64 },
+    /// r = A (1 - cos 2 pi f t).
+    Sine { amplitude: f64, freq_hz: f64 },
+    /// A CSV trajectory with columns t,r (and optional dr, d2r).
+    Csv { path: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackendConfig {
+    pub kind: BackendKind,
+    pub sim: SimBackendConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    Sim,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SimMode {
+    /// One plant period per command: deterministic, faster than real time.
+    Lockstep,
+    /// The simulator free-runs on its own clock, holding the last command.
+    Realtime,
+}
+
+impl SimMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            SimMode::Lockstep => "lockstep",
+            SimMode::Realtime => "realtime",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimBackendConfig {
+    pub instance: String,
+    pub mode: SimMode,
+    /// Whether ehad starts eha-sim itself.
+    pub spawn: bool,
+    pub connect_timeout_ms: u64,
+    pub sample_timeout_ms: u64,
+    pub peer_timeout_ms: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Length of a run [s].
+    pub duration: f64,
+    /// Where the CSV, plot and summary go.
+    pub out_dir: String,
+}
+
+impl Config {
+    /// Control period Ts [s].
+    pub fn period(&self) -> f64 {
+        1.0 / self.control_loop.rate_hz
+    }
+
+    /// The plant parameters as the maths crate takes them.
+    pub fn eha_params(&self) -> EhaParams {
+        let p = &self.plant;
+        EhaParams {
+            mass: p.mass,
+            piston_area: p.piston_area,
+            pump_displacement: p.pump_displacement,
+            bulk_modulus: p.bulk_modulus,
+            leakage: p.leakage,
+            viscous_friction: p.viscous_friction,
+            a1: p.a1,
+            a2: p.a2,
+            a3: p.a3,
+            printed_ts: p.printed_ts,
+            printed_a32: p.printed_a32,
+            printed_b3: p.printed_b3,
+            stroke: p.stroke,
+            accumulator_pressure: p.accumulator_pressure,
+            max_volts: self.actuator.max_volts,
+        }
+    }
+
+    /// The simulated rig's truth model (PLANT.md 1.2).
+    pub fn truth_config(&self) -> TruthConfig {
+        let p = &self.plant;
+        TruthConfig {
+            params: self.eha_params(),
+            x0: p.x0,
+            drift: FrictionDrift {
+                amplitude: p.drift.amplitude,
+                freq_hz: p.drift.freq_hz,
+                phase: p.drift.phase,
+            },
+            substeps: p.substeps,
+            motor_lag: (p.motor_lag > 0.0).then_some(p.motor_lag),
+        }
+    }
+
+    /// Measurement variance for the estimator: configured, or quantisation plus noise.
+    pub fn measurement_variance(&self) -> f64 {
+        if let Some(r) = self.estimator.r {
+            return r;
+        }
+        let q = self.sensor.resolution;
+        let a = self.sensor.noise.amplitude;
+        let noise = match self.sensor.noise.kind {
+            NoiseKind::None => 0.0,
+            NoiseKind::Uniform => a * a / 3.0,
+            NoiseKind::Gaussian => a * a,
+        };
+        q * q / 12.0 + noise
+    }
+}

@@ -1,0 +1,301 @@
+//! Range checks that serde's types cannot express. Each failure names the TOML field, its
+//! value and what is accepted.
+
+use crate::{Config, ConfigError, NoiseKind, ReferenceConfig};
+
+/// A failed check, before the origin (file name) is attached.
+#[derive(Debug)]
+pub(crate) struct Violation {
+    field: String,
+    value: String,
+    expected: String,
+}
+
+impl Violation {
+    pub(crate) fn with_origin(self, origin: &str) -> ConfigError {
+        ConfigError::Invalid {
+            origin: origin.to_string(),
+            field: self.field,
+            value: self.value,
+            expected: self.expected,
+        }
+    }
+}
+
+fn bad(
+    field: impl Into<String>,
+    value: impl std::fmt::Display,
+    expected: impl Into<String>,
+) -> Violation {
+    Violation {
+        field: field.into(),
+        value: value.to_string(),
+        expected: expected.into(),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), Violation> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, v, "a finite number > 0"))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), Violation> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, v, "a finite number >= 0"))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), Violation> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(field, v, "a finite number"))
+    }
+}
+
+/// iceoryx2 service names are built from the instance: keep it to a safe alphabet.
+fn instance_name(field: &str, s: &str) -> Result<(), Violation> {
+    let ok = !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(bad(
+            field,
+            format!("{s:?}"),
+            "1 to 64 characters from A-Z a-z 0-9 _ -",
+        ))
+    }
+}
+
+impl Config {
+    pub(crate) fn validate(&self) -> Result<(), Violation> {
+        if self.schema != 1 {
+            return Err(bad(
+                "schema",
+                self.schema,
+                "1 (the schema this build reads)",
+            ));
+        }
+        self.validate_plant()?;
+        self.validate_io()?;
+        self.validate_loop_and_control()?;
+        self.validate_reference()?;
+        self.validate_backend_and_run()
+    }
+
+    fn validate_plant(&self) -> Result<(), Violation> {
+        self.eha_params()
+            .validate()
+            .map_err(|e| bad(plant_field(e.field), e.value, e.expected))?;
+        let p = &self.plant;
+        let half = p.stroke / 2.0;
+        if !(p.x0.is_finite() && p.x0.abs() < half) {
+            return Err(bad(
+                "plant.x0",
+                p.x0,
+                format!("a position inside the stroke, |x0| < {half}"),
+            ));
+        }
+        if !(1..=1000).contains(&p.substeps) {
+            return Err(bad(
+                "plant.substeps",
+                p.substeps,
+                "an integer from 1 to 1000",
+            ));
+        }
+        non_negative("plant.motor_lag", p.motor_lag)?;
+        let d = &p.drift;
+        if !(d.amplitude.is_finite() && (0.0..1.0).contains(&d.amplitude)) {
+            return Err(bad(
+                "plant.drift.amplitude",
+                d.amplitude,
+                "a fraction in [0, 1)",
+            ));
+        }
+        for (i, f) in d.freq_hz.iter().enumerate() {
+            non_negative(&format!("plant.drift.freq_hz[{i}]"), *f)?;
+        }
+        for (i, ph) in d.phase.iter().enumerate() {
+            finite(&format!("plant.drift.phase[{i}]"), *ph)?;
+        }
+        Ok(())
+    }
+
+    fn validate_io(&self) -> Result<(), Violation> {
+        let s = &self.sensor;
+        positive("sensor.resolution", s.resolution)?;
+        if s.resolution > 1e-3 {
+            return Err(bad(
+                "sensor.resolution",
+                s.resolution,
+                "at most 1e-3 m per count",
+            ));
+        }
+        if s.delay_samples > 1000 {
+            return Err(bad(
+                "sensor.delay_samples",
+                s.delay_samples,
+                "at most 1000 periods",
+            ));
+        }
+        non_negative("sensor.noise.amplitude", s.noise.amplitude)?;
+        if s.noise.kind == NoiseKind::None && s.noise.amplitude != 0.0 {
+            return Err(bad(
+                "sensor.noise.amplitude",
+                s.noise.amplitude,
+                "0 when sensor.noise.kind = \"none\"",
+            ));
+        }
+        let a = &self.actuator;
+        if !(2..=24).contains(&a.dac_bits) {
+            return Err(bad(
+                "actuator.dac_bits",
+                a.dac_bits,
+                "an integer from 2 to 24",
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_loop_and_control(&self) -> Result<(), Violation> {
+        let l = &self.control_loop;
+        if !(l.rate_hz.is_finite() && l.rate_hz > 0.0 && l.rate_hz <= 20_000.0) {
+            return Err(bad("loop.rate_hz", l.rate_hz, "a rate in (0, 20000] Hz"));
+        }
+        if !(1..=99).contains(&l.priority) {
+            return Err(bad(
+                "loop.priority",
+                l.priority,
+                "a SCHED_FIFO priority from 1 to 99",
+            ));
+        }
+        if let Some(cpu) = l.cpu
+            && cpu >= 1024
+        {
+            return Err(bad("loop.cpu", cpu, "a CPU index below 1024"));
+        }
+        let c = &self.controller.hinf_pi_ff;
+        finite("controller.hinf_pi_ff.kp", c.kp)?;
+        finite("controller.hinf_pi_ff.ki", c.ki)?;
+        finite("controller.hinf_pi_ff.kff", c.kff)?;
+        finite("controller.hinf_pi_ff.g", c.g)?;
+        let c = &self.controller.pid;
+        finite("controller.pid.kp", c.kp)?;
+        finite("controller.pid.ki", c.ki)?;
+        finite("controller.pid.kd", c.kd)?;
+        positive(
+            "controller.pid.derivative_filter_hz",
+            c.derivative_filter_hz,
+        )?;
+        for (i, q) in self.estimator.q.iter().enumerate() {
+            non_negative(&format!("estimator.q[{i}]"), *q)?;
+        }
+        if let Some(r) = self.estimator.r {
+            positive("estimator.r", r)?;
+        }
+        Ok(())
+    }
+
+    fn validate_reference(&self) -> Result<(), Violation> {
+        let half = self.plant.stroke / 2.0;
+        match &self.reference {
+            ReferenceConfig::D4 { scale } => {
+                // D.4 ends at 0.1 * scale: it must stay inside the stroke.
+                if !(scale.is_finite() && *scale > 0.0 && 0.1 * scale < half) {
+                    return Err(bad(
+                        "reference.scale",
+                        scale,
+                        format!("a number > 0 with 0.1 * scale inside the half stroke {half} m"),
+                    ));
+                }
+            }
+            ReferenceConfig::QuasiStep { steps, ramp } => {
+                positive("reference.ramp", *ramp)?;
+                if steps.is_empty() || steps.len() > 256 {
+                    return Err(bad(
+                        "reference.steps",
+                        steps.len(),
+                        "1 to 256 [time, level] pairs",
+                    ));
+                }
+                let mut last = f64::NEG_INFINITY;
+                for (i, [t, level]) in steps.iter().enumerate() {
+                    if !(t.is_finite() && *t >= 0.0 && *t > last) {
+                        return Err(bad(
+                            format!("reference.steps[{i}][0]"),
+                            t,
+                            "a finite time >= 0, increasing from step to step",
+                        ));
+                    }
+                    if !(level.is_finite() && level.abs() < half) {
+                        return Err(bad(
+                            format!("reference.steps[{i}][1]"),
+                            level,
+                            format!("a level inside the half stroke {half} m"),
+                        ));
+                    }
+                    last = *t;
+                }
+            }
+            ReferenceConfig::Sine { amplitude, freq_hz } => {
+                // r = A (1 - cos) spans [0, 2A].
+                if !(amplitude.is_finite() && *amplitude > 0.0 && 2.0 * amplitude < half) {
+                    return Err(bad(
+                        "reference.amplitude",
+                        amplitude,
+                        format!("a number > 0 with 2 * amplitude inside the half stroke {half} m"),
+                    ));
+                }
+                positive("reference.freq_hz", *freq_hz)?;
+            }
+            ReferenceConfig::Csv { path } => {
+                if path.is_empty() {
+                    return Err(bad("reference.path", "\"\"", "the path of a CSV file"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_backend_and_run(&self) -> Result<(), Violation> {
+        let s = &self.backend.sim;
+        instance_name("backend.sim.instance", &s.instance)?;
+        for (field, v) in [
+            ("backend.sim.connect_timeout_ms", s.connect_timeout_ms),
+            ("backend.sim.sample_timeout_ms", s.sample_timeout_ms),
+            ("backend.sim.peer_timeout_ms", s.peer_timeout_ms),
+        ] {
+            if !(1..=600_000).contains(&v) {
+                return Err(bad(field, v, "1 to 600000 ms"));
+            }
+        }
+        let r = &self.run;
+        if !(r.duration.is_finite() && r.duration > 0.0 && r.duration <= 86_400.0) {
+            return Err(bad(
+                "run.duration",
+                r.duration,
+                "a duration in (0, 86400] s",
+            ));
+        }
+        if r.out_dir.is_empty() {
+            return Err(bad("run.out_dir", "\"\"", "a directory path"));
+        }
+        Ok(())
+    }
+}
+
+/// Maps an `EhaParams` field to where it lives in the file.
+fn plant_field(field: &str) -> String {
+    match field {
+        "max_volts" => "actuator.max_volts".to_string(),
+        other => format!("plant.{other}"),
+    }
+}
