@@ -1,0 +1,142 @@
+//! `ehad`: runs the control loop against the configured rig and reports the run.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::Parser;
+use eha_config::{Config, ControllerKind, SimMode};
+use eha_daemon::run::{RunOptions, run};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    Lockstep,
+    Realtime,
+}
+
+/// The eha control daemon: runs the fixed-rate loop against the rig, records the run to
+/// CSV, prints the metrics and writes a plot.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    /// Rig configuration (TOML). Default: the built-in simulated rig.
+    #[arg(short, long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// lockstep: the simulator advances one period per command (fast, deterministic);
+    /// realtime: the loop runs on the clock.
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+    /// Length of the run [s].
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Controller to run (hinf_pi_ff, pid).
+    #[arg(long, value_name = "NAME")]
+    controller: Option<String>,
+    /// Directory for the run's CSV, plot, summary and config. Default: runs/<time>-<controller>.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Shared-memory instance name of the simulator.
+    #[arg(long, value_name = "NAME")]
+    instance: Option<String>,
+    /// Connect to an already running eha-sim instead of starting one.
+    #[arg(long)]
+    no_spawn_sim: bool,
+    /// The eha-sim binary to start. Default: next to ehad.
+    #[arg(long, value_name = "PATH")]
+    sim_bin: Option<PathBuf>,
+    /// How long to wait for the simulator [ms].
+    #[arg(long, value_name = "MS")]
+    connect_timeout_ms: Option<u64>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn load(cli: &Cli) -> Result<Config, String> {
+    let mut config = match &cli.config {
+        Some(path) => Config::load(path).map_err(|e| e.to_string())?,
+        None => Config::embedded_default(),
+    };
+    if let Some(mode) = cli.mode {
+        config.backend.sim.mode = match mode {
+            Mode::Lockstep => SimMode::Lockstep,
+            Mode::Realtime => SimMode::Realtime,
+        };
+    }
+    if let Some(d) = cli.duration {
+        config.run.duration = d;
+    }
+    if let Some(name) = &cli.controller {
+        config.controller.kind = ControllerKind::from_name(name).map_err(|e| e.to_string())?;
+    }
+    if let Some(instance) = &cli.instance {
+        config.backend.sim.instance = instance.clone();
+    }
+    if cli.no_spawn_sim {
+        config.backend.sim.spawn = false;
+    }
+    if let Some(ms) = cli.connect_timeout_ms {
+        config.backend.sim.connect_timeout_ms = ms;
+    }
+    config.check("command line").map_err(|e| e.to_string())?;
+    Ok(config)
+}
+
+fn default_out_dir(config: &Config) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from(&config.run.out_dir).join(format!("{secs}-{}", config.controller.kind.name()))
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let config = match load(&cli) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("ehad: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(signal, stop.clone()) {
+            eprintln!("ehad: cannot install the handler for signal {signal}: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    let out_dir = cli.out.clone().unwrap_or_else(|| default_out_dir(&config));
+    let opts = RunOptions {
+        config,
+        out_dir,
+        sim_bin: cli.sim_bin.clone(),
+    };
+    match run(&opts, stop) {
+        Ok(summary) => {
+            if cli.json {
+                match serde_json::to_string_pretty(&summary) {
+                    Ok(s) => println!("{s}"),
+                    Err(e) => eprintln!("ehad: {e}"),
+                }
+            } else {
+                println!("{summary}");
+            }
+            if summary.fault.is_some() {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("ehad: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,195 @@
+//! The end-of-run report: tracking metrics (PLANT.md section 4) and loop timing, as a table
+//! for the terminal and as JSON next to the recording.
+
+use std::fmt;
+
+use eha_control::metrics::{TrackingMetrics, percentile, settling_time};
+
+use crate::control_loop::LoopStats;
+use crate::telemetry::TickRecord;
+
+/// Percentiles of a timing series.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// Nearest-rank percentiles; zeros for an empty series.
+    pub fn of(mut values: Vec<f64>) -> Percentiles {
+        if values.is_empty() {
+            return Percentiles::default();
+        }
+        values.sort_by(f64::total_cmp);
+        Percentiles {
+            p50: percentile(&values, 0.50),
+            p99: percentile(&values, 0.99),
+            p999: percentile(&values, 0.999),
+            max: values[values.len() - 1],
+        }
+    }
+}
+
+/// Tracking figures of one run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Tracking {
+    /// sqrt(sum e_k^2) [m].
+    pub sqrt_sum_e2: f64,
+    /// RMS error [m]: what the thesis calls its "2-norm".
+    pub rms: f64,
+    pub max_abs_e: f64,
+    /// Band used for the settling time [m].
+    pub settling_band: f64,
+    /// Last time |e| left the band [s]; None if it never entered it for good.
+    pub settling_time: Option<f64>,
+    pub max_abs_u: f64,
+    pub saturated_fraction: f64,
+    pub samples: u64,
+}
+
+/// Loop timing figures of one run (zero in lockstep, where the loop is not timed).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Timing {
+    pub lateness_us: Percentiles,
+    pub compute_ns: Percentiles,
+    pub stats: LoopStats,
+}
+
+/// Computes the tracking metrics of a run. The settling band is 2 % of the largest |r|
+/// but never below ten encoder counts, so that quantisation alone cannot keep the error out.
+pub fn tracking(records: &[TickRecord], resolution: f64) -> Tracking {
+    let mut m = TrackingMetrics::default();
+    for rec in records {
+        m.push(rec.e, rec.u, rec.saturated);
+    }
+    let max_r = records.iter().map(|r| r.r.abs()).fold(0.0, f64::max);
+    let band = (0.02 * max_r).max(10.0 * resolution);
+    let t: Vec<f64> = records.iter().map(|r| r.t).collect();
+    let e: Vec<f64> = records.iter().map(|r| r.e).collect();
+    Tracking {
+        sqrt_sum_e2: m.error_2norm(),
+        rms: m.rms(),
+        max_abs_e: m.max_abs_error(),
+        settling_band: band,
+        settling_time: settling_time(&t, &e, band),
+        max_abs_u: m.max_abs_command(),
+        saturated_fraction: m.saturated_fraction(),
+        samples: m.n(),
+    }
+}
+
+pub fn timing(records: &[TickRecord], stats: LoopStats) -> Timing {
+    Timing {
+        lateness_us: Percentiles::of(
+            records
+                .iter()
+                .map(|r| r.lateness_ns as f64 * 1e-3)
+                .collect(),
+        ),
+        compute_ns: Percentiles::of(records.iter().map(|r| r.compute_ns as f64).collect()),
+        stats,
+    }
+}
+
+/// Everything a run reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunSummary {
+    pub controller: String,
+    pub reference: String,
+    pub mode: String,
+    pub period_s: f64,
+    pub duration_s: f64,
+    pub tracking: Tracking,
+    pub timing: Timing,
+    pub realtime: String,
+    pub wall_time_s: f64,
+    /// Simulated seconds per wall second.
+    pub speed_vs_realtime: f64,
+    pub csv: String,
+    pub plot: String,
+    pub fault: Option<String>,
+}
+
+impl fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let tr = &self.tracking;
+        let ti = &self.timing;
+        let mm = |v: f64| format!("{:.4} mm", v * 1e3);
+        writeln!(
+            f,
+            "eha run: {} on {}, {} mode, {:.3} s ({} periods of {} ms)",
+            self.controller,
+            self.reference,
+            self.mode,
+            self.duration_s,
+            tr.samples,
+            self.period_s * 1e3
+        )?;
+        writeln!(f, "  {:<28} {}", "sqrt(sum e^2)", mm(tr.sqrt_sum_e2))?;
+        writeln!(f, "  {:<28} {}", "RMS error", mm(tr.rms))?;
+        writeln!(f, "  {:<28} {}", "max |e|", mm(tr.max_abs_e))?;
+        let settle = match tr.settling_time {
+            Some(t) => format!("{t:.3} s"),
+            None => "not settled".to_string(),
+        };
+        writeln!(
+            f,
+            "  {:<28} {settle}",
+            format!("settling (band {})", mm(tr.settling_band))
+        )?;
+        writeln!(f, "  {:<28} {:.3} V", "max |u|", tr.max_abs_u)?;
+        writeln!(
+            f,
+            "  {:<28} {:.1} %",
+            "saturated",
+            100.0 * tr.saturated_fraction
+        )?;
+        if self.mode == "lockstep" {
+            writeln!(
+                f,
+                "  {:<28} n/a (lockstep: the loop follows the simulator, not the clock)",
+                "loop lateness"
+            )?;
+        } else {
+            let l = &ti.lateness_us;
+            writeln!(
+                f,
+                "  {:<28} {:.1} / {:.1} / {:.1} / {:.1} us",
+                "lateness p50/p99/p99.9/max", l.p50, l.p99, l.p999, l.max
+            )?;
+        }
+        writeln!(
+            f,
+            "  {:<28} {} (missed periods {}, max {:.1} us)",
+            "overruns",
+            ti.stats.overruns,
+            ti.stats.missed_periods,
+            ti.stats.max_overrun_ns as f64 * 1e-3
+        )?;
+        let c = &ti.compute_ns;
+        writeln!(
+            f,
+            "  {:<28} {:.0} / {:.0} / {:.0} ns",
+            "compute p50/p99/max", c.p50, c.p99, c.max
+        )?;
+        writeln!(
+            f,
+            "  {:<28} {} dropped, {} stale samples",
+            "telemetry", ti.stats.dropped_records, ti.stats.stale_samples
+        )?;
+        writeln!(f, "  {:<28} {}", "real-time", self.realtime)?;
+        writeln!(
+            f,
+            "  {:<28} {:.3} s ({:.1}x real time)",
+            "wall time", self.wall_time_s, self.speed_vs_realtime
+        )?;
+        if let Some(fault) = &self.fault {
+            writeln!(f, "  {:<28} {fault}", "FAULT")?;
+        }
+        writeln!(f, "  recording: {}", self.csv)?;
+        write!(f, "  plot:      {}", self.plot)
+    }
+}

@@ -1,0 +1,151 @@
+//! Starting and stopping the simulated rig, `eha-sim`, as a separate process.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// A running `eha-sim` child. Dropping it makes sure the process is gone.
+#[derive(Debug)]
+pub struct SimProcess {
+    child: Option<Child>,
+    program: PathBuf,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimProcessError {
+    #[error(
+        "cannot start the simulator {program}: {source} (build it with `cargo build --bin eha-sim`, or pass --sim-bin)"
+    )]
+    Spawn {
+        program: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the simulator {program} exited before it was ready ({status})")]
+    ExitedEarly { program: String, status: String },
+    #[error("the simulator {program} did not report ready within {timeout_ms} ms")]
+    NotReady { program: String, timeout_ms: u64 },
+}
+
+/// Where `eha-sim` is expected: next to the running executable (cargo puts all workspace
+/// binaries in one directory; so does an install).
+pub fn default_sim_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("ehad"));
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    // Test executables live one level down, in deps/.
+    let candidates = [dir.join("eha-sim"), dir.join("..").join("eha-sim")];
+    candidates
+        .iter()
+        .find(|p| p.exists())
+        .cloned()
+        .unwrap_or_else(|| candidates[0].clone())
+}
+
+impl SimProcess {
+    /// Starts `program --config config --instance instance --mode mode` and waits for its
+    /// ready line on stdout.
+    pub fn start(
+        program: &Path,
+        config: &Path,
+        instance: &str,
+        mode: &str,
+        timeout: Duration,
+    ) -> Result<SimProcess, SimProcessError> {
+        let shown = program.display().to_string();
+        let mut child = Command::new(program)
+            .arg("--config")
+            .arg(config)
+            .args(["--instance", instance, "--mode", mode])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|source| SimProcessError::Spawn {
+                program: shown.clone(),
+                source,
+            })?;
+        let stdout = child.stdout.take();
+        let (tx, rx) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("eha-sim-stdout".into())
+            .spawn(move || {
+                let Some(out) = stdout else { return };
+                let mut ready_sent = false;
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    if !ready_sent && line.starts_with("eha-sim ready") {
+                        let _ = tx.send(());
+                        ready_sent = true;
+                    } else {
+                        tracing::info!(target: "eha-sim", "{line}");
+                    }
+                }
+            })
+            .map_err(|source| SimProcessError::Spawn {
+                program: shown.clone(),
+                source,
+            })?;
+        let mut sim = SimProcess {
+            child: Some(child),
+            program: program.to_path_buf(),
+        };
+        let deadline = Instant::now() + timeout;
+        loop {
+            if rx.recv_timeout(Duration::from_millis(20)).is_ok() {
+                return Ok(sim);
+            }
+            if let Some(status) = sim.try_status() {
+                return Err(SimProcessError::ExitedEarly {
+                    program: shown,
+                    status,
+                });
+            }
+            if Instant::now() >= deadline {
+                return Err(SimProcessError::NotReady {
+                    program: shown,
+                    timeout_ms: timeout.as_millis() as u64,
+                });
+            }
+        }
+    }
+
+    fn try_status(&mut self) -> Option<String> {
+        let child = self.child.as_mut()?;
+        match child.try_wait() {
+            Ok(Some(status)) => Some(status.to_string()),
+            _ => None,
+        }
+    }
+
+    /// Waits for the simulator to exit by itself (after a shutdown command), then kills it.
+    pub fn finish(&mut self, grace: Duration) -> Option<String> {
+        let mut child = self.child.take()?;
+        let deadline = Instant::now() + grace;
+        loop {
+            match child.try_wait() {
+                Ok(Some(status)) => return Some(status.to_string()),
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(10))
+                }
+                _ => {
+                    tracing::warn!(
+                        "{} did not exit within {grace:?}; killing it",
+                        self.program.display()
+                    );
+                    let _ = child.kill();
+                    return child.wait().ok().map(|s| s.to_string());
+                }
+            }
+        }
+    }
+}
+
+impl Drop for SimProcess {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}

@@ -1,0 +1,154 @@
+//! Telemetry: the loop pushes one fixed-size record per period into a lock-free SPSC ring;
+//! a non-real-time writer thread drains it into the run's CSV file and keeps the series for
+//! the report.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// One control period as the loop saw it. Plain data: pushing it never allocates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct TickRecord {
+    /// Period index.
+    pub k: u64,
+    /// Scheduled time of the period since the start of the run [s].
+    pub t: f64,
+    /// Reference and its velocity.
+    pub r: f64,
+    pub dr: f64,
+    /// Measured position [m] (NaN: missing sample).
+    pub y: f64,
+    /// Sequence number of the rig sample used.
+    pub sample_seq: u64,
+    /// EKF estimate.
+    pub x_hat: f64,
+    pub v_hat: f64,
+    pub a_hat: f64,
+    /// True state from the simulator (NaN on a real rig).
+    pub x_true: f64,
+    pub v_true: f64,
+    pub p1: f64,
+    pub p2: f64,
+    /// Controller output before limits, and the command written [V].
+    pub u_raw: f64,
+    pub u: f64,
+    /// Tracking error r - x_true (or r - y on a real rig) [m].
+    pub e: f64,
+    /// The command hit the saturation limit.
+    pub saturated: bool,
+    /// Wall-clock figures; kept out of the CSV so that lockstep runs are reproducible to the byte.
+    #[serde(skip)]
+    pub lateness_ns: u64,
+    #[serde(skip)]
+    pub compute_ns: u64,
+}
+
+/// Columns the loop produces that are not reproducible (timing); stored apart from the CSV.
+#[derive(Debug, Default, Clone)]
+pub struct Series {
+    pub records: Vec<TickRecord>,
+}
+
+/// What the writer did.
+#[derive(Debug)]
+pub struct WriterReport {
+    pub series: Series,
+    pub csv_path: PathBuf,
+    pub rows_written: u64,
+}
+
+/// Errors of the recording side.
+#[derive(Debug, thiserror::Error)]
+pub enum TelemetryError {
+    #[error("cannot create recording {path}: {source}")]
+    Create {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot write recording {path}: {source}")]
+    Write { path: String, source: csv::Error },
+    #[error("cannot flush recording {path}: {source}")]
+    Flush {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the telemetry writer thread panicked")]
+    WriterPanicked,
+}
+
+/// Creates the ring; capacity in records.
+pub fn ring(capacity: usize) -> (rtrb::Producer<TickRecord>, rtrb::Consumer<TickRecord>) {
+    rtrb::RingBuffer::new(capacity)
+}
+
+/// Starts the writer thread. It stops when `done` is set and the ring is empty, or when the
+/// producer is gone.
+pub fn spawn_writer(
+    mut consumer: rtrb::Consumer<TickRecord>,
+    csv_path: &Path,
+    done: Arc<AtomicBool>,
+) -> Result<JoinHandle<Result<WriterReport, TelemetryError>>, TelemetryError> {
+    let path = csv_path.to_path_buf();
+    let file = File::create(&path).map_err(|source| TelemetryError::Create {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let handle = std::thread::Builder::new()
+        .name("eha-telemetry".into())
+        .spawn(move || {
+            let shown = path.display().to_string();
+            let mut csv = csv::Writer::from_writer(BufWriter::with_capacity(1 << 20, file));
+            let mut series = Series::default();
+            let mut rows = 0u64;
+            loop {
+                let mut drained = false;
+                while let Ok(rec) = consumer.pop() {
+                    csv.serialize(rec).map_err(|source| TelemetryError::Write {
+                        path: shown.clone(),
+                        source,
+                    })?;
+                    series.records.push(rec);
+                    rows += 1;
+                    drained = true;
+                }
+                if consumer.is_abandoned() || done.load(Ordering::Acquire) {
+                    if consumer.is_empty() {
+                        break;
+                    }
+                } else if !drained {
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+            }
+            let mut inner = csv.into_inner().map_err(|e| TelemetryError::Flush {
+                path: shown.clone(),
+                source: e.into_error(),
+            })?;
+            inner.flush().map_err(|source| TelemetryError::Flush {
+                path: shown.clone(),
+                source,
+            })?;
+            inner
+                .get_ref()
+                .sync_all()
+                .map_err(|source| TelemetryError::Flush {
+                    path: shown.clone(),
+                    source,
+                })?;
+            Ok(WriterReport {
+                series,
+                csv_path: path,
+                rows_written: rows,
+            })
+        })
+        .map_err(|source| TelemetryError::Create {
+            path: csv_path.display().to_string(),
+            source,
+        })?;
+    Ok(handle)
+}
