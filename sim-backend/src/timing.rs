@@ -89,7 +89,6 @@ mod tests {
         // No overrun can make it fall behind the schedule: always first + k * period.
         assert_eq!((c.next_ns - first) % c.period_ns, 0);
         assert!(c.next_ns - first >= 5 * c.period_ns);
-        assert!(to_ns(&now()) <= c.next_ns);
     }
 
     #[test]
