@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// The path of a workspace binary in the target directory these tests were built into.
-/// Panics with a hint when it is missing: the tests must run with `--workspace`.
+/// Panics with a hint when it is missing: the binaries must be built before the tests.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> -> target/<profile>/<name>
@@ -15,7 +15,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = dir.join(name);
     assert!(
         path.exists(),
-        "{} is not built: run the tests with `cargo test --workspace` (or nextest --workspace)",
+        "{} is not built: build the binaries first (`cargo build --workspace --bins && cargo test --workspace`)",
         path.display()
     );
     path
