@@ -4,6 +4,7 @@
 
 pub mod design;
 pub mod friction;
+pub mod hpcs;
 pub mod nonlinear_d;
 pub mod truth;
 
