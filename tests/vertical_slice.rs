@@ -222,3 +222,38 @@ fn unreachable_simulator_is_a_clear_error() {
     assert!(err.contains(&instance) && err.contains("eha-sim"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn gains_for_another_plant_are_refused_naming_both_hashes() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("gains.toml");
+    let foreign = "sha256:0000000000000000000000000000000000000000000000000000000000000000";
+    let text = format!(
+        r#"schema = 1
+[meta]
+method = "thesis"
+plant_hash = "{foreign}"
+model = "zoh"
+ts = 0.001
+tool = "hand"
+created = "2026-12-14T00:00:00Z"
+[meta.verified]
+spectral_radius = 0.99
+[gains]
+controller = "hinf_pi_ff"
+kp = 2428.6
+ki = 20.2
+kff = 2.8e4
+g = 1.0
+anti_windup = false
+"#
+    );
+    std::fs::write(&path, text).unwrap();
+    let o = ehad(&["--gains", path.to_str().unwrap(), "--mode", "lockstep"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains(foreign) && err.contains("this configuration's plant, sha256:"),
+        "{err}"
+    );
+}

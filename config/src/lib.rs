@@ -1,8 +1,10 @@
 #![doc = include_str!("../README.md")]
 
+mod gains;
 mod schema;
 mod validate;
 
+pub use gains::*;
 pub use schema::*;
 
 use std::path::Path;

@@ -234,6 +234,9 @@ pub struct SimBackendConfig {
     pub connect_timeout_ms: u64,
     pub sample_timeout_ms: u64,
     pub peer_timeout_ms: u64,
+    /// How long a lockstep wait polls shared memory before it blocks on the wake-up event [us];
+    /// 0 blocks at once (no CPU spent, slower round trips).
+    pub spin_us: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

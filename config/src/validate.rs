@@ -277,6 +277,9 @@ impl Config {
                 return Err(bad(field, v, "1 to 600000 ms"));
             }
         }
+        if s.spin_us > 10_000 {
+            return Err(bad("backend.sim.spin_us", s.spin_us, "0 to 10000 us"));
+        }
         let r = &self.run;
         if !(r.duration.is_finite() && r.duration > 0.0 && r.duration <= 86_400.0) {
             return Err(bad(

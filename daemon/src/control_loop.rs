@@ -125,13 +125,15 @@ pub fn run<R: Rig + 'static>(
 ) -> std::io::Result<LoopOutcome<R>> {
     let handle = std::thread::Builder::new()
         .name("eha-loop".into())
-        .spawn(move || loop_thread(rig, parts, settings, producer, &stop))?;
+        .spawn(move || run_on_current_thread(rig, parts, settings, producer, &stop))?;
     handle
         .join()
         .map_err(|_| std::io::Error::other("loop thread died outside its panic guard"))
 }
 
-fn loop_thread<R: Rig>(
+/// Runs the loop on the calling thread (which gets the real-time settings): for callers that
+/// manage the thread themselves, and for the allocation test.
+pub fn run_on_current_thread<R: Rig>(
     mut rig: R,
     mut parts: LoopParts,
     settings: LoopSettings,
@@ -139,7 +141,8 @@ fn loop_thread<R: Rig>(
     stop: &AtomicBool,
 ) -> LoopOutcome<R> {
     let mut report = RtReport::default();
-    rt::prepare_thread(settings.priority, settings.cpu, &mut report);
+    let priority = (!settings.lockstep).then_some(settings.priority);
+    rt::prepare_thread(priority, settings.cpu, &mut report);
     let mut stats = LoopStats::default();
     let mut first_error: Option<(LoopFault, String)> = None;
 
@@ -331,7 +334,8 @@ fn account_overrun(t0: u64, k: &mut u64, s: &LoopSettings, stats: &mut LoopStats
     stats.max_overrun_ns = stats.max_overrun_ns.max(end - next_start);
     if s.overrun_policy == OverrunPolicy::Skip {
         // Resume at the first period boundary still ahead of us.
-        let resume = (end - t0).div_ceil(s.period_ns);
+        // Never past the end of the run, so that ticks + missed periods = periods.
+        let resume = (end - t0).div_ceil(s.period_ns).min(s.periods);
         stats.missed_periods += resume - *k;
         *k = resume;
     }

@@ -109,28 +109,19 @@ pub fn prepare_process(report: &mut RtReport) -> Option<DmaLatencyGuard> {
 }
 
 /// Thread part: run on the calling thread (the loop thread) before its first period.
-pub fn prepare_thread(priority: i32, cpu: Option<usize>, report: &mut RtReport) {
+/// `priority: None` skips SCHED_FIFO (lockstep runs are not real-time, and a FIFO thread
+/// that waits by yielding could starve a normal-priority peer on its core).
+pub fn prepare_thread(priority: Option<i32>, cpu: Option<usize>, report: &mut RtReport) {
     // 1 ns timer slack: the kernel's default 50 us slack shows up directly as lateness.
     // SAFETY: prctl with integer arguments.
     let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
     report.timer_slack_ns = if rc == 0 { Ok(1) } else { Err(errno_string()) };
 
-    report.affinity = cpu.map(|cpu| {
-        // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
-        unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            if cpu >= 8 * std::mem::size_of::<libc::cpu_set_t>() {
-                return Err(format!("cpu {cpu} out of range"));
-            }
-            libc::CPU_SET(cpu, &mut set);
-            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
-                Ok(cpu)
-            } else {
-                Err(errno_string())
-            }
-        }
-    });
+    report.affinity = cpu.map(|cpu| pin_to_cpu(0, cpu));
 
+    let Some(priority) = priority else {
+        return;
+    };
     let param = libc::sched_param {
         sched_priority: priority,
     };
@@ -183,4 +174,26 @@ pub fn sleep_until_ns(deadline_ns: u64) {
             return;
         }
     }
+}
+
+/// Pins a process or thread (`pid` 0: the calling thread) to one CPU.
+pub fn pin_to_cpu(pid: libc::pid_t, cpu: usize) -> Result<usize, String> {
+    if cpu >= 8 * std::mem::size_of::<libc::cpu_set_t>() {
+        return Err(format!("cpu {cpu} out of range"));
+    }
+    // SAFETY: cpu_set_t is plain data and `cpu` is within its size (checked above).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        if libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+            Ok(cpu)
+        } else {
+            Err(errno_string())
+        }
+    }
+}
+
+/// Number of CPUs this process may run on.
+pub fn available_cpus() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }

@@ -93,11 +93,18 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
             sim_cfg.instance,
             sim_cfg.mode.name()
         );
+        // The CPU next to the loop's, when there is one.
+        let sim_cpu = config
+            .control_loop
+            .cpu
+            .filter(|_| rt::available_cpus() > 1)
+            .map(|c| if c == 0 { 1 } else { c - 1 });
         Some(SimProcess::start(
             &bin,
             &config_path,
             &sim_cfg.instance,
             sim_cfg.mode.name(),
+            sim_cpu,
             connect_timeout,
         )?)
     } else {
@@ -116,6 +123,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
         connect_timeout,
         sample_timeout: Duration::from_millis(sim_cfg.sample_timeout_ms),
         max_volts: config.actuator.max_volts,
+        spin: Duration::from_micros(sim_cfg.spin_us),
     })
     .map_err(|e| RunError::Rig(e.to_string()))?;
     rig.configure()

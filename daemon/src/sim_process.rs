@@ -51,6 +51,7 @@ impl SimProcess {
         config: &Path,
         instance: &str,
         mode: &str,
+        cpu: Option<usize>,
         timeout: Duration,
     ) -> Result<SimProcess, SimProcessError> {
         let shown = program.display().to_string();
@@ -66,6 +67,12 @@ impl SimProcess {
                 program: shown.clone(),
                 source,
             })?;
+        // Keep the simulator off the loop's CPU: a lockstep wait spins before it blocks.
+        if let Some(cpu) = cpu
+            && let Err(e) = crate::rt::pin_to_cpu(child.id() as libc::pid_t, cpu)
+        {
+            tracing::warn!("cannot pin eha-sim to cpu {cpu}: {e}");
+        }
         let stdout = child.stdout.take();
         let (tx, rx) = mpsc::channel();
         std::thread::Builder::new()

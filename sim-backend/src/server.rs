@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use eha_hal::msg::{Command, CommandKind, SampleMsg, TruthMsg};
 use eha_hal::shm::ShmMode;
 use eha_hal::shm::protocol::{self, ServiceNames, ShmService};
+use eha_hal::shm::wait;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -31,6 +32,9 @@ pub struct ServeConfig {
     pub peer_timeout: Option<Duration>,
     /// How often the server looks for a departed client (and, idle, for a stop signal).
     pub liveness_interval: Duration,
+    /// Lockstep: how long to poll the command entry before blocking on the wake-up event
+    /// (see `eha_hal::shm::wait`); zero blocks at once. At most `protocol::MAX_SPIN`.
+    pub spin: Duration,
 }
 
 /// Why the server stopped; all of them are a clean exit.
@@ -64,6 +68,8 @@ pub enum ServeError {
     },
     #[error("{0} must be longer than zero")]
     ZeroDuration(&'static str),
+    #[error("spin window {spin_us} us: expected at most {max_us} us (0: block at once)")]
+    SpinTooLong { spin_us: u128, max_us: u128 },
 }
 
 /// Counters of a serving run.
@@ -91,6 +97,8 @@ pub struct SimServer {
     client_connected: bool,
     /// Serial of the last command acted on.
     last_serial: u32,
+    /// Lockstep waits for a command: spin `cfg.spin`, then block.
+    command_wait: wait::HybridWait,
     // Ports before services before the node: fields drop in declaration order.
     command_entry: EntryHandle<ShmService, u64, Command>,
     _command_reader: Reader<ShmService, u64>,
@@ -126,6 +134,12 @@ impl SimServer {
         }
         if cfg.peer_timeout.is_some_and(|t| t.is_zero()) {
             return Err(ServeError::ZeroDuration("peer timeout"));
+        }
+        if cfg.spin > protocol::MAX_SPIN {
+            return Err(ServeError::SpinTooLong {
+                spin_us: cfg.spin.as_micros(),
+                max_us: protocol::MAX_SPIN.as_micros(),
+            });
         }
         let names = ServiceNames::new(&cfg.instance)
             .ok_or_else(|| ServeError::InvalidInstance(cfg.instance.clone()))?;
@@ -209,6 +223,7 @@ impl SimServer {
             .map_err(|e| ipc("creating the sample notifier", format!("{e:?}")))?;
 
         Ok(Self {
+            command_wait: wait::HybridWait::new(cfg.spin),
             cfg,
             rig,
             stats: ServeStats::default(),
@@ -371,7 +386,22 @@ impl SimServer {
         Some(cmd)
     }
 
+    /// Returns once a new command may be in the entry: polls the entry for up to `cfg.spin`
+    /// unless backing off (then drains stale wake-ups and looks once more), then blocks on
+    /// the wake-up event for up to `slice`. The caller looks at the entry after this returns,
+    /// whatever the reason.
     fn wait_for_command(&mut self, slice: Duration) -> Result<(), ServeError> {
+        let entry = &self.command_entry;
+        let last = self.last_serial;
+        let arrived = || (entry.get().serial != last).then_some(());
+        match self
+            .command_wait
+            .before_blocking(&self.command_wake, arrived)
+        {
+            Ok(Some(())) => return Ok(()),
+            Ok(None) => {}
+            Err(e) => return Err(self.ipc("draining wake-ups", format!("{e:?}"))),
+        }
         match self.command_wake.timed_wait(|_| {}, slice) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(self.ipc("waiting for a command", format!("{e:?}"))),
@@ -435,5 +465,39 @@ impl SimServer {
             op,
             detail,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SimRigConfig;
+
+    fn serve_config(spin: Duration) -> ServeConfig {
+        ServeConfig {
+            instance: format!("srv_unit_{}", std::process::id()),
+            mode: ShmMode::Lockstep,
+            peer_timeout: None,
+            liveness_interval: Duration::from_millis(100),
+            spin,
+        }
+    }
+
+    #[test]
+    fn a_spin_window_beyond_the_limit_is_refused_before_any_service_exists() {
+        let rig = SimRig::new(SimRigConfig::default()).unwrap();
+        let e = SimServer::new(
+            rig,
+            serve_config(protocol::MAX_SPIN + Duration::from_micros(1)),
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            ServeError::SpinTooLong {
+                spin_us: 10_001,
+                max_us: 10_000
+            }
+        );
+        assert!(e.to_string().contains("at most 10000 us"), "{e}");
     }
 }

@@ -77,6 +77,25 @@ fn lockstep_read_write_truth_do_not_allocate() {
     assert!(sim.wait_exit().success());
 }
 
+/// A client window far shorter than the simulator's answer, against a simulator that blocks:
+/// most waits spin out, drain the stale wake-up and block, and that path must not allocate
+/// either.
+#[test]
+fn lockstep_waits_that_spin_out_and_block_do_not_allocate() {
+    let instance = unique_instance("alloc_block");
+    let mut sim = spawn_sim(&instance, "lockstep", &["--spin-us", "0"]);
+    let mut cfg = shm_config(&instance, ShmMode::Lockstep);
+    cfg.spin = Duration::from_micros(1);
+    let mut rig = ShmRig::connect(cfg).unwrap();
+    rig.configure().unwrap();
+    rig.activate().unwrap();
+    let before = periods(&mut rig, 200, None);
+    let after = periods(&mut rig, 3000, None);
+    assert_eq!(after - before, 0, "allocations in 3000 lockstep periods");
+    rig.shutdown().unwrap();
+    assert!(sim.wait_exit().success());
+}
+
 #[test]
 fn realtime_read_write_truth_do_not_allocate() {
     let instance = unique_instance("alloc_rt");

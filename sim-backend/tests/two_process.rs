@@ -91,6 +91,47 @@ impl<R: eha_hal::Rig> RigDyn for R {
     }
 }
 
+/// Spin windows from none to longer than a period, on either side, and windows so short
+/// that they run out while the peer is working (the waiter then drains and blocks just as
+/// the answer comes): no wake-up is lost (the simulator only looks again after a wake-up,
+/// the client would time out), and the samples are bit for bit those of the in-process rig.
+#[test]
+fn no_wake_up_is_lost_whatever_the_spin_windows() {
+    let windows_us: [(u64, u64); 6] = [(0, 0), (0, 50), (50, 0), (1, 1), (3, 0), (0, 2)];
+    let cfg = SimRigConfig::from_config(&eha_config::Config::embedded_default());
+    for (client_us, sim_us) in windows_us {
+        let instance = unique_instance("spin");
+        let sim_spin = sim_us.to_string();
+        // Liveness slices far longer than the sample timeout: a lost wake-up at the simulator
+        // is not papered over by its periodic look at the entry.
+        let mut sim = spawn_sim(
+            &instance,
+            "lockstep",
+            &["--spin-us", &sim_spin, "--liveness-ms", "60000"],
+        );
+        let mut shm_cfg = shm_config(&instance, ShmMode::Lockstep);
+        shm_cfg.spin = Duration::from_micros(client_us);
+        shm_cfg.sample_timeout = Duration::from_secs(5);
+        let mut shm = ShmRig::connect(shm_cfg).unwrap();
+        let mut local = InProcessRig::new(cfg.clone()).unwrap();
+        shm.start();
+        local.start();
+        for k in 0..2000u64 {
+            let u = 8.0 * (k as f64 * 0.01).sin();
+            let a = shm.step(u);
+            assert_eq!(a.0, k + 1, "windows {client_us}/{sim_us} us: seq");
+            assert_eq!(
+                a,
+                local.step(u),
+                "windows {client_us}/{sim_us} us, period {k}"
+            );
+        }
+        assert_eq!(shm.stale_samples(), 0);
+        shm.shutdown().unwrap();
+        assert!(sim.wait_exit().success());
+    }
+}
+
 #[test]
 fn configure_again_replays_the_same_run() {
     let instance = unique_instance("replay");
@@ -139,9 +180,17 @@ fn bad_client_settings_are_refused_before_connecting() {
     ));
     cfg.instance = unique_instance("bad");
     cfg.resolution_m = 0.0;
-    let e = ShmRig::connect(cfg).unwrap_err();
+    let e = ShmRig::connect(cfg.clone()).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Other);
     assert!(e.to_string().contains("resolution_m"), "{e}");
+    cfg.resolution_m = 1e-7;
+    cfg.spin = Duration::from_millis(11);
+    let e = ShmRig::connect(cfg).unwrap_err();
+    assert!(
+        matches!(e, ShmError::InvalidConfig { field: "spin", .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("at most 0.01 s"), "{e}");
 }
 
 #[test]
@@ -294,7 +343,7 @@ fn sim_with(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn bad_command_lines_fail_with_a_message_and_no_panic() {
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 7] = [
         (&["--mode", "bogus"], "bogus"),
         (&["--inject", "smoke@1"], "unknown fault kind"),
         (
@@ -303,6 +352,8 @@ fn bad_command_lines_fail_with_a_message_and_no_panic() {
         ),
         (&["--instance", "a/b"], "--instance"),
         (&["--liveness-ms", "0"], "liveness-ms"),
+        (&["--spin-us", "10001"], "spin-us"),
+        (&["--spin-us", "fast"], "spin-us"),
     ];
     for (args, needle) in cases {
         let out = sim_with(args);

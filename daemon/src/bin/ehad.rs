@@ -33,6 +33,10 @@ struct Cli {
     /// Controller to run (hinf_pi_ff, pid).
     #[arg(long, value_name = "NAME")]
     controller: Option<String>,
+    /// Gains file written by eha-synth; selects its controller. Refused when it was designed
+    /// for another plant.
+    #[arg(long, value_name = "FILE")]
+    gains: Option<PathBuf>,
     /// Directory for the run's CSV, plot, summary and config. Default: runs/<time>-<controller>.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -69,6 +73,12 @@ fn load(cli: &Cli) -> Result<Config, String> {
     }
     if let Some(name) = &cli.controller {
         config.controller.kind = ControllerKind::from_name(name).map_err(|e| e.to_string())?;
+    }
+    if let Some(path) = &cli.gains {
+        let file = eha_config::GainsFile::load(path).map_err(|e| e.to_string())?;
+        config
+            .apply_gains(&file, &path.display().to_string())
+            .map_err(|e| e.to_string())?;
     }
     if let Some(instance) = &cli.instance {
         config.backend.sim.instance = instance.clone();

@@ -14,6 +14,7 @@ use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe};
 
 use super::error::{Channel, InstanceName, IpcCause, ShmError};
 use super::protocol::{self, ServiceNames, ShmMode, ShmService};
+use super::wait;
 use crate::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
 use crate::{
     ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, TruthState,
@@ -35,6 +36,16 @@ pub struct ShmConfig {
     pub sample_timeout: Duration,
     /// Commands are clamped to +/- this before they are sent [V] (`actuator.max_volts`).
     pub max_volts: f64,
+    /// Lockstep: how long `read` polls for the sample before it blocks on the wake-up event
+    /// (see [`wait`](super::wait)); zero blocks at once. At most [`protocol::MAX_SPIN`].
+    /// Spinning makes a lockstep period several times shorter but burns CPU for up to this
+    /// long per wait; use zero when the daemon runs at SCHED_FIFO on the simulator's core.
+    pub spin: Duration,
+}
+
+impl ShmConfig {
+    /// [`protocol::DEFAULT_SPIN`].
+    pub const DEFAULT_SPIN: Duration = protocol::DEFAULT_SPIN;
 }
 
 /// Pause between attempts while waiting for a simulator to appear.
@@ -71,6 +82,10 @@ pub struct ShmRig {
     pending_truth: Option<TruthMsg>,
     /// Samples dropped because they were older than the one expected.
     stale_samples: u64,
+    /// Times a wait for a sample blocked on the wake-up event.
+    blocked_waits: u64,
+    /// Lockstep waits for a sample: spin `cfg.spin`, then block.
+    sample_wait: wait::HybridWait,
     /// Serial of the last command sent.
     serial: u32,
     // Ports before services before the node: fields drop in declaration order.
@@ -198,6 +213,7 @@ impl ShmRig {
                 IpcCause::Listener(e),
             )
         })?;
+        let sample_wait = wait::HybridWait::new(cfg.spin.min(cfg.sample_timeout));
         Ok(ShmRig {
             cfg,
             instance,
@@ -208,6 +224,8 @@ impl ShmRig {
             latest_truth: None,
             pending_truth: None,
             stale_samples: 0,
+            blocked_waits: 0,
+            sample_wait,
             serial: initial_serial(),
             command_entry,
             _command_writer: command_writer,
@@ -231,6 +249,13 @@ impl ShmRig {
     /// Samples dropped because they were older than the one expected.
     pub fn stale_samples(&self) -> u64 {
         self.stale_samples
+    }
+
+    /// Times a wait for a sample blocked on the wake-up event: with a spin window, after the
+    /// window ran out or while backing off (see [`wait::HybridWait`]), a measure of whether
+    /// `spin` pays; without, every wait that did not find the sample already there.
+    pub fn blocked_waits(&self) -> u64 {
+        self.blocked_waits
     }
 
     /// The last sample received, as the wire carried it.
@@ -288,54 +313,72 @@ impl ShmRig {
         }
     }
 
-    /// Blocks until the sample `expected` arrives. Older samples are dropped and counted; a
-    /// newer one is a `SequenceGap` unless `skip_others` (waiting out a reset).
+    /// Waits until the sample `expected` arrives: polls for up to `cfg.spin`, then blocks on
+    /// the wake-up event (polling again after every wake-up), until `cfg.sample_timeout`.
     fn await_sample(&mut self, expected: u64, skip_others: bool) -> Result<SampleMsg, ShmError> {
         let deadline = Instant::now() + self.cfg.sample_timeout;
         loop {
-            loop {
-                let msg = match self.sample_sub.receive() {
-                    Ok(Some(s)) => *s.payload(),
-                    Ok(None) => break,
-                    Err(e) => {
-                        return Err(ShmError::Ipc {
-                            channel: Channel::Sample,
-                            op: "receiving",
-                            cause: IpcCause::Receive(e),
-                        });
-                    }
-                };
-                if msg.seq == expected {
-                    return Ok(msg);
-                }
-                if skip_others || msg.seq < expected {
-                    self.stale_samples += 1;
-                } else {
-                    // Resynchronise on what the simulator sent, and say so once.
-                    self.current = Some(msg);
-                    self.awaiting = false;
-                    return Err(ShmError::SequenceGap {
-                        expected,
-                        got: msg.seq,
-                    });
-                }
+            if let Some(msg) = self.take_sample(expected, skip_others)? {
+                return Ok(msg);
+            }
+            // Taken apart so the poll can borrow the rest of `self` mutably.
+            let listener = &self.sample_wake;
+            let mut poll = || {
+                take_sample_from(
+                    &self.sample_sub,
+                    &mut self.stale_samples,
+                    expected,
+                    skip_others,
+                )
+                .transpose()
+            };
+            match self.sample_wait.before_blocking(listener, &mut poll) {
+                Ok(Some(Ok(TakeOutcome::Expected(msg)))) => return Ok(msg),
+                Ok(Some(Ok(TakeOutcome::Gap(msg)))) => return Err(self.resync(expected, msg)),
+                Ok(Some(Err(e))) => return Err(e),
+                Ok(None) => {}
+                Err(e) => return Err(wait_error(e)),
             }
             let now = Instant::now();
             if now >= deadline {
                 return Err(self.timeout_or_gone(expected));
             }
+            self.blocked_waits += 1;
             match self.sample_wake.timed_wait(|_| {}, deadline - now) {
                 // A signal for the daemon: keep waiting until the deadline, the daemon checks
                 // its own flags when `read` returns.
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => {
-                    return Err(ShmError::Ipc {
-                        channel: Channel::SampleWake,
-                        op: "waiting",
-                        cause: IpcCause::Wait(e),
-                    });
-                }
+                Err(e) => return Err(wait_error(e)),
             }
+        }
+    }
+
+    /// Takes queued samples up to the one `expected`: `Ok(Some)` once it is there, `Ok(None)`
+    /// when the queue ran dry first, `SequenceGap` for a newer one.
+    fn take_sample(
+        &mut self,
+        expected: u64,
+        skip_others: bool,
+    ) -> Result<Option<SampleMsg>, ShmError> {
+        match take_sample_from(
+            &self.sample_sub,
+            &mut self.stale_samples,
+            expected,
+            skip_others,
+        )? {
+            None => Ok(None),
+            Some(TakeOutcome::Expected(msg)) => Ok(Some(msg)),
+            Some(TakeOutcome::Gap(msg)) => Err(self.resync(expected, msg)),
+        }
+    }
+
+    /// Resynchronises on what the simulator sent, and says so once.
+    fn resync(&mut self, expected: u64, got: SampleMsg) -> ShmError {
+        self.current = Some(got);
+        self.awaiting = false;
+        ShmError::SequenceGap {
+            expected,
+            got: got.seq,
         }
     }
 
@@ -405,6 +448,52 @@ impl ShmRig {
     }
 }
 
+/// What [`take_sample_from`] found in the queue.
+enum TakeOutcome {
+    Expected(SampleMsg),
+    /// A sample newer than the one expected.
+    Gap(SampleMsg),
+}
+
+/// Takes queued samples until the one `expected` (older ones are dropped and counted, and so
+/// are newer ones if `skip_others`); `Ok(None)` when the queue runs dry first.
+fn take_sample_from(
+    sub: &Sub<SampleMsg>,
+    stale_samples: &mut u64,
+    expected: u64,
+    skip_others: bool,
+) -> Result<Option<TakeOutcome>, ShmError> {
+    loop {
+        let msg = match sub.receive() {
+            Ok(Some(s)) => *s.payload(),
+            Ok(None) => return Ok(None),
+            Err(e) => {
+                return Err(ShmError::Ipc {
+                    channel: Channel::Sample,
+                    op: "receiving",
+                    cause: IpcCause::Receive(e),
+                });
+            }
+        };
+        if msg.seq == expected {
+            return Ok(Some(TakeOutcome::Expected(msg)));
+        }
+        if skip_others || msg.seq < expected {
+            *stale_samples += 1;
+        } else {
+            return Ok(Some(TakeOutcome::Gap(msg)));
+        }
+    }
+}
+
+fn wait_error(e: ListenerWaitError) -> ShmError {
+    ShmError::Ipc {
+        channel: Channel::SampleWake,
+        op: "waiting",
+        cause: IpcCause::Wait(e),
+    }
+}
+
 fn validate(cfg: &ShmConfig, instance: InstanceName) -> Result<(), ShmError> {
     if !protocol::is_valid_instance(&cfg.instance) {
         return Err(ShmError::InvalidInstance { instance });
@@ -428,6 +517,13 @@ fn validate(cfg: &ShmConfig, instance: InstanceName) -> Result<(), ShmError> {
             field: "sample_timeout",
             value: 0.0,
             expected: "a duration > 0",
+        });
+    }
+    if cfg.spin > protocol::MAX_SPIN {
+        return Err(ShmError::InvalidConfig {
+            field: "spin",
+            value: cfg.spin.as_secs_f64(),
+            expected: "at most 0.01 s (0: block at once)",
         });
     }
     Ok(())
@@ -607,6 +703,7 @@ impl core::fmt::Debug for ShmRig {
             .field("current", &self.current)
             .field("awaiting", &self.awaiting)
             .field("stale_samples", &self.stale_samples)
+            .field("blocked_waits", &self.blocked_waits)
             .finish_non_exhaustive()
     }
 }

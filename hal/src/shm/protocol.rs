@@ -20,11 +20,13 @@
 //! shared state for every loaned sample, which the daemon's loop thread must not do. Each
 //! command carries a fresh `serial`, so the simulator acts on each exactly once.
 //!
-//! Lockstep: the sim blocks on `command/wake`. `Reset` resets the plant and publishes truth
+//! Lockstep: the sim waits on `command/wake` (spinning on the entry first, see
+//! [`wait`](super::wait)). `Reset` resets the plant and publishes truth
 //! then sample with seq 0; `Drive { seq: k }` applies the volts for one period and publishes
 //! truth then sample with seq k + 1 (a `Drive` whose seq is not the sim's current seq is
 //! stale and ignored); `Shutdown` makes it exit 0. Every publication is followed by one
-//! notification on `sample/wake`.
+//! notification on `sample/wake`, and every command by one on `command/wake`, whether or not
+//! the peer is spinning: the data always comes first, the notification after.
 //!
 //! Real time: the sim free-runs at the plant rate on an absolute clock, holding the last
 //! `Drive`'s volts and publishing truth and sample every period with its own seq (`Reset`
@@ -36,6 +38,8 @@
 //! Peers: the sim counts the writers of `command` (at most one: a second client is refused);
 //! once a client has connected, a count of zero (the client dropped its rig, or died and its
 //! node was reclaimed) makes it exit 0.
+
+use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::{blackboard, event, publish_subscribe};
@@ -100,6 +104,13 @@ pub const SAMPLE_BUFFER: usize = 8;
 pub const MAX_SAMPLE_READERS: usize = 4;
 /// Ports per event service (a spare one for iceoryx2's own dead-node notification).
 pub const MAX_EVENT_PORTS: usize = 4;
+/// Default spin window of a lockstep wait, on both sides (see [`wait`](super::wait)): covers
+/// the simulator's plant step (~3 us) and a daemon period's work with room to spare, and is
+/// short enough that an idle or preempted peer costs little CPU.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
+/// Longest accepted spin window: longer ones buy nothing and burn CPU.
+pub const MAX_SPIN: Duration = Duration::from_millis(10);
+
 /// Node name of the simulator process.
 pub const SIM_NODE_NAME: &str = "eha-sim";
 /// Node name of a client process.

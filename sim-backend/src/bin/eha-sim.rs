@@ -44,6 +44,13 @@ struct Cli {
     #[arg(long, value_name = "MS", default_value_t = 100,
           value_parser = clap::value_parser!(u64).range(1..=60_000))]
     liveness_ms: u64,
+    /// Lockstep: how long to poll for the next command before blocking on the wake-up event
+    /// [us]; 0 blocks at once (overrides backend.sim.spin_us). Spinning shortens a period
+    /// several times but burns CPU for up to this long per wait: use 0 when the daemon runs
+    /// at SCHED_FIFO on this core.
+    #[arg(long, value_name = "US",
+          value_parser = clap::value_parser!(u64).range(0..=protocol::MAX_SPIN.as_micros() as u64))]
+    spin_us: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -85,6 +92,7 @@ fn run(cli: Cli) -> Result<(), String> {
         },
     };
     let peer_timeout_ms = cli.peer_timeout_ms.unwrap_or(sim.peer_timeout_ms);
+    let spin_us = cli.spin_us.unwrap_or(sim.spin_us);
 
     let mut rig_cfg = SimRigConfig::from_config(&config);
     rig_cfg.faults = cli.inject.clone();
@@ -98,12 +106,13 @@ fn run(cli: Cli) -> Result<(), String> {
             mode,
             peer_timeout: (peer_timeout_ms > 0).then(|| Duration::from_millis(peer_timeout_ms)),
             liveness_interval: Duration::from_millis(cli.liveness_ms),
+            spin: Duration::from_micros(spin_us),
         },
     )
     .map_err(|e| e.to_string())?;
 
     let mode_name = mode.name();
-    info!(%instance, mode = mode_name, faults = cli.inject.len(), "serving");
+    info!(%instance, mode = mode_name, faults = cli.inject.len(), spin_us, "serving");
     {
         // The line a parent process waits for; a closed stdout is not our problem.
         let mut out = std::io::stdout().lock();

@@ -32,6 +32,7 @@ pub fn shm_config(instance: &str, mode: ShmMode) -> ShmConfig {
         connect_timeout: Duration::from_secs(20),
         sample_timeout: Duration::from_secs(10),
         max_volts: 10.0,
+        spin: ShmConfig::DEFAULT_SPIN,
     }
 }
 

@@ -1,0 +1,268 @@
+//! Gains files: what the offline synthesis (`eha-synth`) writes and `ehad` loads. Each file
+//! records the plant it was designed for (a hash of the parameters that define the model), so a
+//! daemon never runs gains designed for another rig.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Config, ConfigError, ControllerKind, HinfPiFfConfig, PidConfig};
+
+/// Schema version of gains files this build reads and writes.
+pub const GAINS_SCHEMA: u32 = 1;
+
+/// A gains file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsFile {
+    pub schema: u32,
+    pub meta: GainsMeta,
+    pub gains: Gains,
+}
+
+/// How the gains were obtained and verified.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsMeta {
+    /// The synthesis method, e.g. `hinf_sof_ccl`, `hinf_sof_nonsmooth`, `ziegler_nichols`, `thesis`.
+    pub method: String,
+    /// `Config::plant_hash` of the plant the gains were designed for.
+    pub plant_hash: String,
+    /// The design model: `zoh` (exact discretisation) or `euler` (as printed).
+    pub model: String,
+    /// Control period the gains are for [s].
+    pub ts: f64,
+    /// The design weights, as the method names them.
+    #[serde(default)]
+    pub weights: toml::Table,
+    /// Solver outcome, for methods that solve an optimisation problem.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverRecord>,
+    /// Closed-loop figures computed independently of the synthesis.
+    pub verified: Verified,
+    /// Tool and version that wrote the file.
+    pub tool: String,
+    /// When it was written (RFC 3339, UTC).
+    pub created: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverRecord {
+    pub status: String,
+    pub iterations: u32,
+    pub primal_residual: f64,
+    pub dual_residual: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Verified {
+    pub spectral_radius: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hinf_norm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h2_norm: Option<f64>,
+}
+
+/// The gains themselves, tagged by the controller they are for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "controller", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Gains {
+    HinfPiFf(HinfPiFfConfig),
+    Pid(PidConfig),
+}
+
+impl Gains {
+    pub fn controller(&self) -> ControllerKind {
+        match self {
+            Gains::HinfPiFf(_) => ControllerKind::HinfPiFf,
+            Gains::Pid(_) => ControllerKind::Pid,
+        }
+    }
+}
+
+impl Config {
+    /// A hash of everything that defines the design model: the plant parameters, the actuator
+    /// limit and the control period. Written as `sha256:<hex>`.
+    pub fn plant_hash(&self) -> String {
+        use sha2::Digest;
+        let p = self.eha_params();
+        // `{:?}` of f64 is the shortest text that round-trips, so equal values hash equally.
+        let canonical = format!(
+            "eha-plant/1 mass={:?} piston_area={:?} pump_displacement={:?} bulk_modulus={:?} \
+             leakage={:?} viscous_friction={:?} a1={:?} a2={:?} a3={:?} printed_ts={:?} \
+             printed_a32={:?} printed_b3={:?} stroke={:?} accumulator_pressure={:?} \
+             max_volts={:?} rate_hz={:?}",
+            p.mass,
+            p.piston_area,
+            p.pump_displacement,
+            p.bulk_modulus,
+            p.leakage,
+            p.viscous_friction,
+            p.a1,
+            p.a2,
+            p.a3,
+            p.printed_ts,
+            p.printed_a32,
+            p.printed_b3,
+            p.stroke,
+            p.accumulator_pressure,
+            p.max_volts,
+            self.control_loop.rate_hz,
+        );
+        let digest = sha2::Sha256::digest(canonical.as_bytes());
+        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
+        format!("sha256:{hex}")
+    }
+
+    /// Puts the gains of a file into this configuration and selects its controller, after
+    /// checking that the file was designed for this plant.
+    pub fn apply_gains(&mut self, file: &GainsFile, origin: &str) -> Result<(), ConfigError> {
+        let ours = self.plant_hash();
+        if file.meta.plant_hash != ours {
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                field: "meta.plant_hash".into(),
+                value: file.meta.plant_hash.clone(),
+                expected: format!(
+                    "the hash of this configuration's plant, {ours} (the gains were designed for another plant or period: run eha-synth for this config)"
+                ),
+            });
+        }
+        match &file.gains {
+            Gains::HinfPiFf(g) => self.controller.hinf_pi_ff = g.clone(),
+            Gains::Pid(g) => self.controller.pid = g.clone(),
+        }
+        self.controller.kind = file.gains.controller();
+        self.check(origin)
+    }
+}
+
+impl GainsFile {
+    /// Reads and parses a gains file; errors name the file.
+    pub fn load(path: &std::path::Path) -> Result<GainsFile, ConfigError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: origin.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<GainsFile, ConfigError> {
+        let file: GainsFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        if file.schema != GAINS_SCHEMA {
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                field: "schema".into(),
+                value: file.schema.to_string(),
+                expected: format!("{GAINS_SCHEMA} (the gains schema this build reads)"),
+            });
+        }
+        Ok(file)
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("a gains file always serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn thesis_file(config: &Config) -> GainsFile {
+        GainsFile {
+            schema: GAINS_SCHEMA,
+            meta: GainsMeta {
+                method: "thesis".into(),
+                plant_hash: config.plant_hash(),
+                model: "zoh".into(),
+                ts: config.period(),
+                weights: toml::Table::new(),
+                solver: None,
+                verified: Verified {
+                    spectral_radius: 0.99609,
+                    hinf_norm: None,
+                    h2_norm: None,
+                },
+                tool: "test".into(),
+                created: "2026-12-14T00:00:00Z".into(),
+            },
+            gains: Gains::HinfPiFf(HinfPiFfConfig {
+                kp: 1000.0,
+                ki: 10.0,
+                kff: 0.0,
+                g: 1.0,
+                anti_windup: true,
+            }),
+        }
+    }
+
+    #[test]
+    fn plant_hash_changes_with_the_plant_and_the_period_only() {
+        let a = Config::embedded_default();
+        let mut b = a.clone();
+        b.reference = crate::ReferenceConfig::Sine {
+            amplitude: 0.01,
+            freq_hz: 1.0,
+        };
+        assert_eq!(
+            a.plant_hash(),
+            b.plant_hash(),
+            "the reference is not part of the plant"
+        );
+        b.plant.mass = 20.5;
+        assert_ne!(a.plant_hash(), b.plant_hash());
+        let mut c = a.clone();
+        c.control_loop.rate_hz = 500.0;
+        assert_ne!(a.plant_hash(), c.plant_hash());
+        assert!(a.plant_hash().starts_with("sha256:") && a.plant_hash().len() == 7 + 64);
+    }
+
+    #[test]
+    fn gains_round_trip_and_apply() {
+        let mut config = Config::embedded_default();
+        config.controller.kind = ControllerKind::Pid;
+        let file = thesis_file(&config);
+        let again = GainsFile::from_toml_str(&file.to_toml_string(), "g.toml").unwrap();
+        assert_eq!(again, file);
+        config.apply_gains(&again, "g.toml").unwrap();
+        assert_eq!(config.controller.kind, ControllerKind::HinfPiFf);
+        assert_eq!(config.controller.hinf_pi_ff.kp, 1000.0);
+    }
+
+    #[test]
+    fn gains_for_another_plant_are_refused_naming_both_hashes() {
+        let config = Config::embedded_default();
+        let file = thesis_file(&config);
+        let mut other = config.clone();
+        other.plant.bulk_modulus = 1.5e8;
+        let e = other.apply_gains(&file, "g.toml").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&config.plant_hash()) && msg.contains(&other.plant_hash()),
+            "{msg}"
+        );
+        assert_eq!(e.field(), Some("meta.plant_hash"));
+    }
+
+    #[test]
+    fn bad_gains_are_refused() {
+        let mut config = Config::embedded_default();
+        let mut file = thesis_file(&config);
+        file.gains = Gains::HinfPiFf(HinfPiFfConfig {
+            kp: f64::NAN,
+            ki: 0.0,
+            kff: 0.0,
+            g: 1.0,
+            anti_windup: false,
+        });
+        let e = config.apply_gains(&file, "g.toml").unwrap_err();
+        assert_eq!(e.field(), Some("controller.hinf_pi_ff.kp"), "{e}");
+        let e = GainsFile::from_toml_str("schema = 7\n", "g.toml").unwrap_err();
+        assert!(e.to_string().contains("g.toml"), "{e}");
+    }
+}
