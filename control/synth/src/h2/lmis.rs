@@ -1,0 +1,142 @@
+//! The LMIs (B.5)-(B.8), corrected as PLANT.md section 2 says: the discrete-time H2
+//! output-feedback conditions of de Oliveira, Geromel & Bernussou (2002, "Extended H2 and
+//! H-infinity norm characterizations and controller parametrizations for discrete-time
+//! systems", Int. J. Control 75(9)), Theorem 1 of the thesis's Appendix B.
+//!
+//! Variables: `P, H, W` symmetric; `X, Y, S, J, Q` (n x n), `L` (nu x n), `F` (n x ny),
+//! `R` (nu x ny) general. Minimise `trace(W)` (B.5) subject to
+//!
+//! ```text
+//! (B.6)  [ W   C1 X + D12 L    C1 + D12 R C2 ]
+//!        [ *   X + X' - P      I + S' - J    ]  > 0
+//!        [ *   *               Y + Y' - H    ]
+//!
+//! (B.7)  [ P  J  A X + B2 L    A + B2 R C2    B1 + B2 R D21 ]
+//!        [ *  H  Q             Y A + F C2     Y B1 + F D21  ]
+//!        [ *  *  X + X' - P    I + S' - J     0             ]  > 0
+//!        [ *  *  *             Y + Y' - H     0             ]
+//!        [ *  *  *             *              I             ]
+//!
+//! (B.8)  D11 + D12 R D21 = 0
+//! ```
+//!
+//! Where they come from (and why the corrections): with the slack matrix of the extended
+//! characterisation partitioned as `G = [X *; U *]`, the first block column of `G^-1` as
+//! `[Y'; V']` and `T = [I Y'; 0 V']`, one has `G T = [X I; U 0]`, so
+//! `T' G T = [X I; S Y]` with `S = Y X + V U` — hence `V U = S - Y X` (printed `UV`), and the
+//! congruence of `G + G' - Pcl` gives the blocks `X + X' - P`, `I + S' - J` and
+//! `Y + Y' - H` (printed `Y + X' - H` in (B.7)); `T' Pcl T = [P J; J' H]` makes P and H
+//! symmetric and J general (the print swaps the classes). The change of variables is
+//! `R = Dk`, `L = Dk C2 X + Ck U`, `F = Y B2 Dk + V Bk`,
+//! `Q = Y (A + B2 Dk C2) X + V Bk C2 X + Y B2 Ck U + V Ak U`.
+
+use eha_control::analysis::GeneralisedPlant;
+use nalgebra::DMatrix;
+
+use crate::lmi::{Expr, LmiError, Mat, Objective, Problem, Sym, SymBlocks};
+
+/// Names of the constraints, as they appear in errors.
+pub const LMI_B6: &str = "(B.6) W > C1 G (G + G' - P)^-1 G' C1'";
+pub const LMI_B7: &str = "(B.7) extended discrete Lyapunov inequality";
+pub const EQ_B8: &str = "(B.8) D11 + D12 R D21 = 0";
+
+/// The decision variables of (B.5)-(B.8).
+#[derive(Debug, Clone, Copy)]
+pub struct H2Variables {
+    pub p: Sym,
+    pub h: Sym,
+    pub w: Sym,
+    pub x: Mat,
+    pub y: Mat,
+    pub s: Mat,
+    pub j: Mat,
+    pub q: Mat,
+    pub l: Mat,
+    pub f: Mat,
+    pub r: Mat,
+}
+
+/// The problem (B.5)-(B.8) on `plant`; the equality (B.8) only when `with_b8` (when D12 or
+/// D21 is zero it reduces to `D11 = 0`, checked beforehand).
+///
+/// `radius` in (0, 1] places every closed-loop pole inside the disc `|z| < radius`: the
+/// blocks of (B.7) that stem from `Acl` (`A X + B2 L`, `A + B2 R C2`, `Q`, `Y A + F C2`) are
+/// divided by it, i.e. (B.7) is written for `Acl / radius`. Then `trace(W)` bounds the squared
+/// H2 norm of `(Acl / radius, Bcl, Ccl)`, whose impulse response `Ccl (Acl/radius)^(k-1) Bcl`
+/// is the true one times `radius^-(k-1) >= 1`: still an upper bound on the true norm, and the
+/// reconstruction is unchanged. `radius = 1` is (B.7) as printed.
+#[allow(non_snake_case)]
+pub fn build(
+    plant: &GeneralisedPlant,
+    with_b8: bool,
+    radius: f64,
+) -> Result<(Problem, H2Variables), LmiError> {
+    let n = plant.states();
+    let (nu, ny, nz) = (
+        plant.controls(),
+        plant.measurements(),
+        plant.performance_outputs(),
+    );
+    let nw = plant.exogenous_inputs();
+    let (A, B1, B2) = (plant.a(), plant.b1(), plant.b2());
+    let (C1, C2) = (plant.c1(), plant.c2());
+    let (D11, D12, D21) = (plant.d11(), plant.d12(), plant.d21());
+
+    let mut pb = Problem::new("H2 output feedback (B.5)-(B.8)");
+    let v = H2Variables {
+        p: pb.sym("P", n),
+        h: pb.sym("H", n),
+        w: pb.sym("W", nz),
+        x: pb.mat("X", n, n),
+        y: pb.mat("Y", n, n),
+        s: pb.mat("S", n, n),
+        j: pb.mat("J", n, n),
+        q: pb.mat("Q", n, n),
+        l: pb.mat("L", nu, n),
+        f: pb.mat("F", n, ny),
+        r: pb.mat("R", nu, ny),
+    };
+    let I = DMatrix::<f64>::identity(n, n);
+    let xx_p = v.x.expr().he() - v.p; // X + X' - P
+    let s_j = &I + v.s.t() - v.j; // I + S' - J
+    let yy_h = v.y.expr().he() - v.h; // Y + Y' - H
+
+    // (B.6)
+    let b6 = SymBlocks::new(3)
+        .set(0, 0, v.w)
+        .set(0, 1, C1 * v.x + D12 * v.l)
+        .set(0, 2, C1 + D12 * v.r * C2)
+        .set(1, 1, xx_p.clone())
+        .set(1, 2, s_j.clone())
+        .set(2, 2, yy_h.clone());
+    pb.gt0(LMI_B6, b6)?;
+
+    // (B.7), with Acl scaled by 1 / radius.
+    let k = 1.0 / radius;
+    let b7 = SymBlocks::new(5)
+        .set(0, 0, v.p)
+        .set(0, 1, v.j)
+        .set(0, 2, (A * v.x + B2 * v.l) * k)
+        .set(0, 3, (A + B2 * v.r * C2) * k)
+        .set(0, 4, B1 + B2 * v.r * D21)
+        .set(1, 1, v.h)
+        .set(1, 2, v.q * k)
+        .set(1, 3, (v.y * A + v.f * C2) * k)
+        .set(1, 4, v.y * B1 + v.f * D21)
+        .set(2, 2, xx_p)
+        .set(2, 3, s_j)
+        .set(2, 4, Expr::zeros(n, nw))
+        .set(3, 3, yy_h)
+        .set(3, 4, Expr::zeros(n, nw))
+        .set(4, 4, Expr::identity(nw));
+    pb.gt0(LMI_B7, b7)?;
+
+    // (B.8)
+    if with_b8 {
+        pb.equal(EQ_B8, D11 + D12 * v.r * D21, Expr::zeros(nz, nw))?;
+    }
+
+    // (B.5): minimise trace(W), the squared H2 bound.
+    pb.minimize(Objective::trace(v.w))?;
+    Ok((pb, v))
+}

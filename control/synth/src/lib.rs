@@ -1,0 +1,13 @@
+#![doc = include_str!("../README.md")]
+
+pub mod ccl;
+pub mod h2;
+pub mod hinf;
+pub mod lmi;
+pub mod smc;
+
+pub use ccl::{CclPair, CclReport, CclSettings, CclStep, CclStop, ccl};
+pub use lmi::{
+    ConstraintCheck, Expr, LmiError, Mat, Objective, Problem, Scalar, Sense, Shape, Solution,
+    SolveStatus, SolverSettings, Sym, SymBlocks,
+};

@@ -1,0 +1,95 @@
+//! The typed errors of the sliding-surface designs.
+
+use eha_control::ParamError;
+use eha_control::analysis::AnalysisError;
+use eha_control::model::DesignError;
+
+use crate::ccl::CclStop;
+use crate::lmi::LmiError;
+
+/// Everything that can go wrong while designing a sliding surface or its reaching law.
+///
+/// Bad input is named with its value and what is accepted; solver failures keep the LMI
+/// layer's error (which names the problem and, when infeasible, the constraints of the
+/// certificate); a design that the independent check rejects says what it found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SmcError {
+    /// A plant parameter is not physically meaningful.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+
+    /// The design model could not be built (bad sampling period, non-finite matrix, ...).
+    #[error(transparent)]
+    Design(#[from] DesignError),
+
+    /// The independent analysis (Riccati, eigenvalues) failed.
+    #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+
+    /// An argument of a design function outside its accepted range.
+    #[error("`{field}` = {value}: expected {accepted}")]
+    InvalidArgument {
+        field: &'static str,
+        value: f64,
+        accepted: &'static str,
+    },
+
+    /// The input matrix is zero: no regular form (D.13) exists.
+    #[error("B = 0: the regular form (D.13) needs a non-zero input matrix")]
+    ZeroInput,
+
+    /// The SDP of a design failed (infeasible request, solver trouble, failed check).
+    #[error("{design}: {source}")]
+    Lmi {
+        design: &'static str,
+        #[source]
+        source: LmiError,
+    },
+
+    /// The cone complementarity linearisation stopped without a surface that satisfies
+    /// Theorem 1.
+    #[error(
+        "Theorem 1 (D.18)-(D.19): CCL stopped ({stop:?}) after {iterations} linearisations \
+         without a C that passes the Theorem 1 certificate (last trace(P Y) - n = {trace_gap:e})"
+    )]
+    CclNotConverged {
+        stop: CclStop,
+        iterations: usize,
+        trace_gap: f64,
+    },
+
+    /// The verified sliding dynamics miss the requirement of the design.
+    #[error(
+        "{design}: verified sliding dynamics A11 - A12 C have {what} {value}, required {required}"
+    )]
+    VerificationFailed {
+        design: &'static str,
+        what: &'static str,
+        value: f64,
+        required: f64,
+    },
+}
+
+impl SmcError {
+    pub(crate) fn lmi(design: &'static str) -> impl FnOnce(LmiError) -> SmcError {
+        move |source| SmcError::Lmi { design, source }
+    }
+}
+
+/// `Ok` when `value` is finite and inside `accepted(value)`, else `InvalidArgument`.
+pub(crate) fn check_arg(
+    field: &'static str,
+    value: f64,
+    ok: impl FnOnce(f64) -> bool,
+    accepted: &'static str,
+) -> Result<(), SmcError> {
+    if value.is_finite() && ok(value) {
+        Ok(())
+    } else {
+        Err(SmcError::InvalidArgument {
+            field,
+            value,
+            accepted,
+        })
+    }
+}
