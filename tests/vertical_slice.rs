@@ -257,3 +257,29 @@ anti_windup = false
         "{err}"
     );
 }
+
+#[test]
+fn synthesised_gains_load_and_run_in_ehad() {
+    let dir = tempfile::tempdir().unwrap();
+    for (method, controller) in [("zn-pi", "hinf_pi_ff"), ("zn-pid", "pid")] {
+        let gains = dir.path().join(format!("{method}.toml"));
+        let o = std::process::Command::new(eha_tests::bin("eha-synth"))
+            .args(["--method", method, "--out", gains.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "eha-synth {method}: {}", stderr(&o));
+        let text = std::fs::read_to_string(&gains).unwrap();
+        assert!(
+            text.contains("plant_hash = \"sha256:") && text.contains("ziegler_nichols"),
+            "{text}"
+        );
+        let out = dir.path().join(format!("run-{method}"));
+        let o = run_lockstep(&out, &["--gains", gains.to_str().unwrap()]);
+        assert!(o.status.success(), "ehad --gains {method}: {}", stderr(&o));
+        let s = summary(&out);
+        assert_eq!(s["controller"], controller);
+        // Z-N gains on this plant must still close a stable loop that follows D.4 at all.
+        let rms = s["tracking"]["rms"].as_f64().unwrap();
+        assert!(rms < 0.01, "{method}: RMS {rms}");
+    }
+}

@@ -56,7 +56,10 @@ pub struct SolverRecord {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Verified {
-    pub spectral_radius: f64,
+    /// Closed-loop spectral radius on the design model (absent where the method has no
+    /// closed-loop model to check, e.g. Ziegler-Nichols PID).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spectral_radius: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hinf_norm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -184,7 +187,7 @@ mod tests {
                 weights: toml::Table::new(),
                 solver: None,
                 verified: Verified {
-                    spectral_radius: 0.99609,
+                    spectral_radius: Some(0.99609),
                     hinf_norm: None,
                     h2_norm: None,
                 },
