@@ -47,7 +47,7 @@ pub struct TickRecord {
     pub compute_ns: u64,
 }
 
-/// Columns the loop produces that are not reproducible (timing); stored apart from the CSV.
+/// The records of a run, kept in memory by the writer for the end-of-run report.
 #[derive(Debug, Default, Clone)]
 pub struct Series {
     pub records: Vec<TickRecord>,
