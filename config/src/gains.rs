@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Config, ConfigError, ControllerKind, HinfPiFfConfig, PidConfig};
+use crate::{Config, ConfigError, ControllerKind, H2Config, HinfPiFfConfig, PidConfig, SmcConfig};
 
 /// Schema version of gains files this build reads and writes.
 pub const GAINS_SCHEMA: u32 = 1;
@@ -72,6 +72,9 @@ pub struct Verified {
 pub enum Gains {
     HinfPiFf(HinfPiFfConfig),
     Pid(PidConfig),
+    H2(H2Config),
+    Rsmc(SmcConfig),
+    WangSmc(SmcConfig),
 }
 
 impl Gains {
@@ -79,6 +82,9 @@ impl Gains {
         match self {
             Gains::HinfPiFf(_) => ControllerKind::HinfPiFf,
             Gains::Pid(_) => ControllerKind::Pid,
+            Gains::H2(_) => ControllerKind::H2,
+            Gains::Rsmc(_) => ControllerKind::Rsmc,
+            Gains::WangSmc(_) => ControllerKind::WangSmc,
         }
     }
 }
@@ -134,6 +140,9 @@ impl Config {
         match &file.gains {
             Gains::HinfPiFf(g) => self.controller.hinf_pi_ff = g.clone(),
             Gains::Pid(g) => self.controller.pid = g.clone(),
+            Gains::H2(g) => self.controller.h2 = Some(g.clone()),
+            Gains::Rsmc(g) => self.controller.rsmc = g.clone(),
+            Gains::WangSmc(g) => self.controller.wang_smc = g.clone(),
         }
         self.controller.kind = file.gains.controller();
         self.check(origin)

@@ -116,22 +116,44 @@ pub struct ControllerConfig {
     pub kind: ControllerKind,
     pub hinf_pi_ff: HinfPiFfConfig,
     pub pid: PidConfig,
+    /// The H2 controller has no hand-written default: its matrices come from `eha-synth
+    /// --method h2` (a gains file, or pasted here).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h2: Option<H2Config>,
+    pub rsmc: SmcConfig,
+    pub wang_smc: SmcConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
+    /// H-inf PI plus feedforward (C.10); Ziegler-Nichols PI gains run on it too.
     HinfPiFf,
     Pid,
+    /// H2 model-reference dynamic output feedback (B.3).
+    H2,
+    /// Robust discrete-time sliding mode (D.16)/(D.26).
+    Rsmc,
+    /// Wang 2008-style sliding mode: LQR surface, nominal model, no uncertainty bounds.
+    WangSmc,
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 2] = [ControllerKind::HinfPiFf, ControllerKind::Pid];
+    pub const ALL: [ControllerKind; 5] = [
+        ControllerKind::HinfPiFf,
+        ControllerKind::Pid,
+        ControllerKind::H2,
+        ControllerKind::Rsmc,
+        ControllerKind::WangSmc,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             ControllerKind::HinfPiFf => "hinf_pi_ff",
             ControllerKind::Pid => "pid",
+            ControllerKind::H2 => "h2",
+            ControllerKind::Rsmc => "rsmc",
+            ControllerKind::WangSmc => "wang_smc",
         }
     }
 
@@ -167,6 +189,68 @@ pub struct PidConfig {
     pub ki: f64,
     pub kd: f64,
     pub derivative_filter_hz: f64,
+}
+
+/// A discrete state-space block `x+ = a x + b u`, `y = c x + d u`; matrices as lists of rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateSpaceConfig {
+    pub a: Vec<Vec<f64>>,
+    pub b: Vec<Vec<f64>>,
+    pub c: Vec<Vec<f64>>,
+    pub d: Vec<Vec<f64>>,
+}
+
+/// The H2 model-reference controller of Appendix B at run time: the reference model turns the
+/// reference r into the model output yr (B.2), and the controller (B.3) acts on the tracking
+/// error e2 = yr - y.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct H2Config {
+    /// Discrete reference model, input r (m), output yr (m); `d` must be zero (yr is computed
+    /// from the model state before r of the same period is known).
+    pub reference_model: StateSpaceConfig,
+    /// (B.3): input e2 (m), output u (V).
+    pub controller: StateSpaceConfig,
+}
+
+/// Which discretisation of the Appendix D model a sliding-mode law uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmcModel {
+    /// Exact zero-order hold (PLANT.md 1.3).
+    Zoh,
+    /// The printed forward-Euler model (D.5)-(D.8).
+    Euler,
+}
+
+/// How the reaching law bounds the friction uncertainty (the alpha/beta terms of (D.26)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmcUncertainty {
+    /// (D.27)-(D.29) evaluated every period at the current state (the thesis's RSMC).
+    PerStep,
+    /// Constant bounds over the rig's operating envelope.
+    Envelope,
+    /// None: nominal friction compensation only (Wang 2008, which did not model it).
+    None,
+}
+
+/// A discrete sliding-mode law (D.16)/(D.26): surface `S = C z1e + z2e` in the regular form
+/// `z = J x` of the design model, Gao's reaching law with `q` and `epsilon`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmcConfig {
+    /// `C` of (D.16).
+    pub surface: [f64; 2],
+    pub model: SmcModel,
+    /// `q` [1/s], with `0 < q Ts < 1`.
+    pub q: f64,
+    /// `eps` [units of S per second], > 0.
+    pub epsilon: f64,
+    /// Use the desired state at k+1 (PLANT.md 1.3); `false` is (D.26) as printed.
+    pub feedforward: bool,
+    pub uncertainty: SmcUncertainty,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

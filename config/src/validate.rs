@@ -59,6 +59,93 @@ fn finite(field: &str, v: f64) -> Result<(), Violation> {
 }
 
 /// iceoryx2 service names are built from the instance: keep it to a safe alphabet.
+/// Checks a matrix given as rows: `rows` x `cols` (None: any count, at least one), finite.
+fn matrix(
+    field: &str,
+    m: &[Vec<f64>],
+    rows: Option<usize>,
+    cols: Option<usize>,
+) -> Result<(usize, usize), Violation> {
+    let n = m.len();
+    if n == 0 || rows.is_some_and(|r| r != n) {
+        let want = rows.map_or("at least one row".to_string(), |r| format!("{r} rows"));
+        return Err(bad(field, format!("{n} rows"), want));
+    }
+    let width = cols.unwrap_or(m[0].len());
+    for (i, row) in m.iter().enumerate() {
+        if row.len() != width || width == 0 {
+            return Err(bad(
+                format!("{field}[{i}]"),
+                format!("{} columns", row.len()),
+                format!("{} columns (as the other rows)", width.max(1)),
+            ));
+        }
+        for (j, v) in row.iter().enumerate() {
+            finite(&format!("{field}[{i}][{j}]"), *v)?;
+        }
+    }
+    Ok((n, width))
+}
+
+/// A state-space block with `inputs` inputs and `outputs` outputs; returns its order.
+fn state_space(
+    field: &str,
+    ss: &crate::StateSpaceConfig,
+    inputs: usize,
+    outputs: usize,
+) -> Result<usize, Violation> {
+    let (n, _) = matrix(&format!("{field}.a"), &ss.a, None, None)?;
+    matrix(&format!("{field}.a"), &ss.a, Some(n), Some(n))?;
+    matrix(&format!("{field}.b"), &ss.b, Some(n), Some(inputs))?;
+    matrix(&format!("{field}.c"), &ss.c, Some(outputs), Some(n))?;
+    matrix(&format!("{field}.d"), &ss.d, Some(outputs), Some(inputs))?;
+    Ok(n)
+}
+
+/// The largest controller order the run-time H2 controller accepts (full order for the EHA
+/// with a reference model is 4; the limit keeps the loop's fixed buffers small).
+pub const MAX_H2_ORDER: usize = 8;
+
+fn validate_h2(field: &str, h2: &crate::H2Config) -> Result<(), Violation> {
+    let nr = state_space(
+        &format!("{field}.reference_model"),
+        &h2.reference_model,
+        1,
+        1,
+    )?;
+    let nk = state_space(&format!("{field}.controller"), &h2.controller, 1, 1)?;
+    for (name, n) in [("reference_model", nr), ("controller", nk)] {
+        if n > MAX_H2_ORDER {
+            return Err(bad(
+                format!("{field}.{name}.a"),
+                format!("order {n}"),
+                format!("order at most {MAX_H2_ORDER}"),
+            ));
+        }
+    }
+    if h2.reference_model.d[0][0] != 0.0 {
+        return Err(bad(
+            format!("{field}.reference_model.d[0][0]"),
+            h2.reference_model.d[0][0],
+            "0 (the reference model must be strictly proper)",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_smc(field: &str, smc: &crate::SmcConfig, ts: f64) -> Result<(), Violation> {
+    finite(&format!("{field}.surface[0]"), smc.surface[0])?;
+    finite(&format!("{field}.surface[1]"), smc.surface[1])?;
+    if !(smc.q.is_finite() && smc.q > 0.0 && smc.q * ts < 1.0) {
+        return Err(bad(
+            format!("{field}.q"),
+            smc.q,
+            format!("0 < q < 1/Ts = {} 1/s", 1.0 / ts),
+        ));
+    }
+    positive(&format!("{field}.epsilon"), smc.epsilon)
+}
+
 fn instance_name(field: &str, s: &str) -> Result<(), Violation> {
     let ok = !s.is_empty()
         && s.len() <= 64
@@ -194,6 +281,15 @@ impl Config {
         positive(
             "controller.pid.derivative_filter_hz",
             c.derivative_filter_hz,
+        )?;
+        if let Some(h2) = &self.controller.h2 {
+            validate_h2("controller.h2", h2)?;
+        }
+        validate_smc("controller.rsmc", &self.controller.rsmc, self.period())?;
+        validate_smc(
+            "controller.wang_smc",
+            &self.controller.wang_smc,
+            self.period(),
         )?;
         for (i, q) in self.estimator.q.iter().enumerate() {
             non_negative(&format!("estimator.q[{i}]"), *q)?;

@@ -61,6 +61,10 @@ pub fn controller(
             };
             Box::new(Pid::new(gains, ts, max_volts).map_err(|e| bad(e.to_string()))?)
         }
+        // TEMPORARY (this session): wired up by the run-time controllers work.
+        ControllerKind::H2 | ControllerKind::Rsmc | ControllerKind::WangSmc => {
+            return Err(bad("not wired into the daemon yet".into()));
+        }
     })
 }
 

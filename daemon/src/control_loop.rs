@@ -371,6 +371,7 @@ mod tests {
             5.0
         }
         fn reset(&mut self) {}
+        fn init_bumpless(&mut self, _: &ControlInput, _: f64) {}
     }
 
     fn setup(controller: Box<dyn Controller>) -> (InProcessRig, LoopParts, LoopSettings) {

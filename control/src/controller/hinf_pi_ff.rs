@@ -129,30 +129,6 @@ impl HinfPiFf {
             None => input.reference.r,
         }
     }
-
-    /// Prepares a switch to this controller at the tick of `input` (the next `step` must get
-    /// the same input): r_{k-1} is extrapolated from r_k and r_{k+1} (exact on a ramp) so that
-    /// the feedforward carries on, and the sum is set so that that step returns `u_now`.
-    /// With Ki = 0 there is no state to absorb the difference and the sum is left at 0.
-    pub fn init_bumpless(&mut self, input: &ControlInput, u_now: f64) {
-        let r = input.reference.r;
-        let r_next = input.reference_next.r;
-        let r_prev = if r_next.is_finite() {
-            2.0 * r - r_next
-        } else {
-            r
-        };
-        self.r_prev = Some(r_prev);
-        let e = r - self.measurement(input);
-        let g = self.gains;
-        let rest = g.kp * e + g.kff * g.g * (r_prev - r);
-        let sum = (u_now - rest) / g.ki;
-        self.error_sum = if g.ki > 0.0 && sum.is_finite() {
-            sum
-        } else {
-            0.0
-        };
-    }
 }
 
 impl Controller for HinfPiFf {
@@ -183,6 +159,30 @@ impl Controller for HinfPiFf {
         self.error_sum = 0.0;
         self.r_prev = None;
         self.y_hold = None;
+    }
+
+    /// Prepares a switch to this controller at the tick of `input` (the next `step` must get
+    /// the same input): r_{k-1} is extrapolated from r_k and r_{k+1} (exact on a ramp) so that
+    /// the feedforward carries on, and the sum is set so that that step returns `u_now`.
+    /// With Ki = 0 there is no state to absorb the difference and the sum is left at 0.
+    fn init_bumpless(&mut self, input: &ControlInput, u_now: f64) {
+        let r = input.reference.r;
+        let r_next = input.reference_next.r;
+        let r_prev = if r_next.is_finite() {
+            2.0 * r - r_next
+        } else {
+            r
+        };
+        self.r_prev = Some(r_prev);
+        let e = r - self.measurement(input);
+        let g = self.gains;
+        let rest = g.kp * e + g.kff * g.g * (r_prev - r);
+        let sum = (u_now - rest) / g.ki;
+        self.error_sum = if g.ki > 0.0 && sum.is_finite() {
+            sum
+        } else {
+            0.0
+        };
     }
 }
 

@@ -35,4 +35,9 @@ pub trait Controller: Send {
     fn step(&mut self, input: &ControlInput) -> f64;
     /// Returns the controller to its initial state.
     fn reset(&mut self);
+    /// Prepares a bumpless switch to this controller at the tick of `input`: sets its internal
+    /// state so that the next `step(input)` returns `u_now` (the command the outgoing
+    /// controller applied last) as nearly as its structure allows. Called in the loop thread:
+    /// must not allocate, lock or block. Static laws (sliding mode) have nothing to set.
+    fn init_bumpless(&mut self, input: &ControlInput, u_now: f64);
 }

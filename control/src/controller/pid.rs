@@ -128,22 +128,6 @@ impl Pid {
             None => input.reference.r,
         }
     }
-
-    /// Prepares a switch to this controller at the tick of `input` (the next `step` must get
-    /// the same input): the derivative starts at rest on this measurement and the integral
-    /// takes `u_now - Kp e`, so that that step returns `u_now`. With Ki = 0 the integral is
-    /// left at 0 (a PD has no state to absorb the difference).
-    pub fn init_bumpless(&mut self, input: &ControlInput, u_now: f64) {
-        let y = self.measurement(input);
-        self.y_prev = Some(y);
-        self.derivative = 0.0;
-        let integral = u_now - self.gains.kp * (input.reference.r - y);
-        self.integral = if self.gains.ki > 0.0 && integral.is_finite() {
-            integral
-        } else {
-            0.0
-        };
-    }
 }
 
 impl Controller for Pid {
@@ -174,6 +158,22 @@ impl Controller for Pid {
         self.derivative = 0.0;
         self.y_prev = None;
         self.y_hold = None;
+    }
+
+    /// Prepares a switch to this controller at the tick of `input` (the next `step` must get
+    /// the same input): the derivative starts at rest on this measurement and the integral
+    /// takes `u_now - Kp e`, so that that step returns `u_now`. With Ki = 0 the integral is
+    /// left at 0 (a PD has no state to absorb the difference).
+    fn init_bumpless(&mut self, input: &ControlInput, u_now: f64) {
+        let y = self.measurement(input);
+        self.y_prev = Some(y);
+        self.derivative = 0.0;
+        let integral = u_now - self.gains.kp * (input.reference.r - y);
+        self.integral = if self.gains.ki > 0.0 && integral.is_finite() {
+            integral
+        } else {
+            0.0
+        };
     }
 }
 
