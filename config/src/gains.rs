@@ -53,17 +53,27 @@ pub struct SolverRecord {
     pub dual_residual: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Verified {
-    /// Closed-loop spectral radius on the design model (absent where the method has no
-    /// closed-loop model to check, e.g. Ziegler-Nichols PID).
+    /// Closed-loop spectral radius on the design model; for sliding-mode gains the spectral
+    /// radius of the sliding dynamics (D.17). Absent where the method has no closed-loop
+    /// model to check (Ziegler-Nichols PID).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spectral_radius: Option<f64>,
+    /// Sliding-mode gains: the largest spectral radius of (D.17) over the uncertainty |D| <= 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust_spectral_radius: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hinf_norm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h2_norm: Option<f64>,
+    /// H2: the controller-independent lower bound of the closed-loop H2 norm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h2_lower_bound: Option<f64>,
+    /// HPCS H2: `max|y - yr| / max|yr|` on the test input (B.9), simulated on the design model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub test_tracking_error: Option<f64>,
 }
 
 /// The gains themselves, tagged by the controller they are for.
@@ -93,7 +103,6 @@ impl Config {
     /// A hash of everything that defines the design model: the plant parameters, the actuator
     /// limit and the control period. Written as `sha256:<hex>`.
     pub fn plant_hash(&self) -> String {
-        use sha2::Digest;
         let p = self.eha_params();
         // `{:?}` of f64 is the shortest text that round-trips, so equal values hash equally.
         let canonical = format!(
@@ -118,9 +127,7 @@ impl Config {
             p.max_volts,
             self.control_loop.rate_hz,
         );
-        let digest = sha2::Sha256::digest(canonical.as_bytes());
-        let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
-        format!("sha256:{hex}")
+        sha256_tag(&canonical)
     }
 
     /// Puts the gains of a file into this configuration and selects its controller, after
@@ -147,6 +154,14 @@ impl Config {
         self.controller.kind = file.gains.controller();
         self.check(origin)
     }
+}
+
+/// `sha256:<hex>` of a canonical text.
+pub(crate) fn sha256_tag(canonical: &str) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(canonical.as_bytes());
+    let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
+    format!("sha256:{hex}")
 }
 
 impl GainsFile {
@@ -197,8 +212,7 @@ mod tests {
                 solver: None,
                 verified: Verified {
                     spectral_radius: Some(0.99609),
-                    hinf_norm: None,
-                    h2_norm: None,
+                    ..Verified::default()
                 },
                 tool: "test".into(),
                 created: "2026-12-14T00:00:00Z".into(),

@@ -1,10 +1,12 @@
 #![doc = include_str!("../README.md")]
 
 mod gains;
+mod hpcs;
 mod schema;
 mod validate;
 
 pub use gains::*;
+pub use hpcs::*;
 pub use schema::*;
 
 use std::path::Path;

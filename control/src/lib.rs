@@ -7,5 +7,6 @@ pub mod metrics;
 pub mod model;
 pub mod params;
 pub mod reference;
+pub mod sliding;
 
 pub use params::{EhaParams, ParamError};

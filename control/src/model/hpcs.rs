@@ -32,23 +32,71 @@ pub const TS_APPENDIX_B: f64 = 0.03;
 /// Sampling period of Chapter 3 [s].
 pub const TS_CHAPTER_3: f64 = 0.003;
 
-/// The continuous plant `(Ap, Bp, Cp)` of (B.1).
-pub fn plant() -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
-    plant_with_stiffness(PLANT_STIFFNESS)
+/// The HPCS design problem's numbers: `G(s) = gain / (s^3 + damping s^2 + stiffness s)` and
+/// the reference model `xr' = -reference_pole xr + w`, `yr = reference_output_gain xr`
+/// (printed: `xr' = -xr + w`, `yr = 0.5 xr`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HpcsParams {
+    pub gain: f64,
+    pub damping: f64,
+    pub stiffness: f64,
+    /// Reference-model pole [rad/s] (its input gain is 1, as printed: `xr' = -xr + w`).
+    pub reference_pole: f64,
+    pub reference_output_gain: f64,
 }
 
-/// The plant with `s^2 + 141 s + stiffness` in the denominator (the printed Agd/Bgd use
-/// `stiffness = -12100`).
+impl HpcsParams {
+    /// Appendix B as printed (PLANT.md section 2).
+    pub const THESIS: HpcsParams = HpcsParams {
+        gain: PLANT_GAIN,
+        damping: PLANT_DAMPING,
+        stiffness: PLANT_STIFFNESS,
+        reference_pole: 1.0,
+        reference_output_gain: REFERENCE_OUTPUT_GAIN,
+    };
+
+    /// Every number finite; gain and reference pole > 0 (the rest may take any sign, as the
+    /// misprinted plant with `-12100` shows).
+    pub fn validate(&self) -> Result<(), AnalysisError> {
+        for (name, value, positive) in [
+            ("gain", self.gain, true),
+            ("damping", self.damping, false),
+            ("stiffness", self.stiffness, false),
+            ("reference_pole", self.reference_pole, true),
+            ("reference_output_gain", self.reference_output_gain, true),
+        ] {
+            if !value.is_finite() || (positive && value <= 0.0) {
+                return Err(AnalysisError::Argument {
+                    name,
+                    value,
+                    expected: if positive {
+                        "a finite number > 0"
+                    } else {
+                        "a finite number"
+                    },
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The continuous plant `(Ap, Bp, Cp)` of (B.1).
+pub fn plant() -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
+    plant_of(&HpcsParams::THESIS)
+}
+
+/// The plant of `p` in the realisation of PLANT.md section 2.
 #[rustfmt::skip]
-fn plant_with_stiffness(stiffness: f64) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
+fn plant_of(p: &HpcsParams) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
     (
         Matrix3::new(
-            -PLANT_DAMPING, -stiffness, 0.0,
-            1.0,            0.0,        0.0,
-            0.0,            1.0,        0.0,
+            -p.damping, -p.stiffness, 0.0,
+            1.0,        0.0,          0.0,
+            0.0,        1.0,          0.0,
         ),
         Vector3::new(1.0, 0.0, 0.0),
-        RowVector3::new(0.0, 0.0, PLANT_GAIN),
+        RowVector3::new(0.0, 0.0, p.gain),
     )
 }
 
@@ -64,19 +112,30 @@ pub struct HpcsContinuous {
 
 /// The generalised plant of Appendix B: `xg = [xp; xr]`.
 pub fn generalised_continuous() -> HpcsContinuous {
-    generalised_continuous_with_stiffness(PLANT_STIFFNESS)
+    generalised_continuous_of(&HpcsParams::THESIS)
 }
 
+/// The generalised plant with `s^2 + 141 s + stiffness` in the denominator (the printed
+/// Agd/Bgd use `stiffness = -12100`).
+#[cfg(test)]
 fn generalised_continuous_with_stiffness(stiffness: f64) -> HpcsContinuous {
-    let (ap, bp, cp) = plant_with_stiffness(stiffness);
+    generalised_continuous_of(&HpcsParams {
+        stiffness,
+        ..HpcsParams::THESIS
+    })
+}
+
+/// The generalised plant of `p` (unvalidated: see [`HpcsParams::validate`]).
+pub fn generalised_continuous_of(p: &HpcsParams) -> HpcsContinuous {
+    let (ap, bp, cp) = plant_of(p);
     let mut ag = Matrix4::zeros();
     ag.fixed_view_mut::<3, 3>(0, 0).copy_from(&ap);
-    ag[(3, 3)] = -1.0; // Ar
+    ag[(3, 3)] = -p.reference_pole; // Ar
     let mut bg2 = Vector4::zeros();
     bg2.fixed_rows_mut::<3>(0).copy_from(&bp);
     let mut cg = RowVector4::zeros();
     cg.fixed_columns_mut::<3>(0).copy_from(&(-cp));
-    cg[3] = REFERENCE_OUTPUT_GAIN;
+    cg[3] = p.reference_output_gain;
     HpcsContinuous {
         ag,
         bg1: Vector4::new(0.0, 0.0, 0.0, 1.0), // Br
@@ -229,9 +288,11 @@ pub fn simulate_test_input(
     Ok(HpcsTrace {
         t: (0..n).map(|k| k as f64 * ts).collect(),
         w: w.iter().copied().collect(),
-        y: (0..n).map(|k| PLANT_GAIN * raw.x[(2, k)]).collect(),
-        yr: (0..n)
-            .map(|k| REFERENCE_OUTPUT_GAIN * raw.x[(3, k)])
+        // yr is the reference state through Cg2's last entry, y = yr - e2 (both from the plant
+        // given, so any HpcsParams works).
+        yr: (0..n).map(|k| plant.c2()[(0, 3)] * raw.x[(3, k)]).collect(),
+        y: (0..n)
+            .map(|k| plant.c2()[(0, 3)] * raw.x[(3, k)] - raw.e2[(0, k)])
             .collect(),
         u: raw.u.row(0).iter().copied().collect(),
         raw,

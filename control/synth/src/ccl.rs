@@ -15,6 +15,10 @@
 //! accepts the current point (typically: "is the original BMI, or the closed-loop spectral
 //! radius, satisfied with the current gain?"), when `trace(X Y) - n <= tol n`, when the
 //! objective stalls, or after `max_iter` linearisations.
+//!
+//! [`ccl`] starts at the solver's feasible point of the relaxation; [`ccl_from`] at a point
+//! the caller gives (e.g. the bounded-real certificate of a stabilising gain, which is what
+//! "start CCL from a Ziegler-Nichols gain" means for (C.15)-(C.17)).
 
 use std::time::Duration;
 
@@ -190,6 +194,97 @@ pub fn ccl<T>(
         }
     }
     Ok(report(steps, CclStop::MaxIterations, None, solution))
+}
+
+/// The CCL iteration of [`ccl`] started at a given point `(X0, Y0)` instead of the solver's
+/// feasible point: the same linearised objective, stopping tests and log
+/// (`base` must already contain the coupling (C.16)). Iteration 0 of the log is the given
+/// point (no solve, not offered to `accept`). The given point need not satisfy `base`, so the
+/// objective is non-increasing only from iteration 2 on, and the stall test starts there.
+pub fn ccl_from<T>(
+    base: &Problem,
+    pair: CclPair,
+    x0: DMatrix<f64>,
+    y0: DMatrix<f64>,
+    settings: &CclSettings,
+    mut accept: impl FnMut(&Solution) -> Result<Option<T>, LmiError>,
+) -> Result<Option<CclReport<T>>, LmiError> {
+    validate(settings)?;
+    for (name, m) in [("X0", &x0), ("Y0", &y0)] {
+        if m.shape() != (pair.x.n(), pair.x.n()) || pair.y.n() != pair.x.n() {
+            return Err(LmiError::Dimension {
+                lmi: "ccl_from start point".into(),
+                block: name.into(),
+                expected: Shape::square(pair.x.n()),
+                got: Shape {
+                    rows: m.nrows(),
+                    cols: m.ncols(),
+                },
+            });
+        }
+    }
+    let n = x0.nrows() as f64;
+    let (mut xk, mut yk) = (x0, y0);
+    let mut steps = vec![CclStep {
+        iteration: 0,
+        objective: None,
+        trace_gap: (&xk * &yk).trace() - n,
+        status: SolveStatus::Solved,
+        solver_iterations: 0,
+        solve_time: Duration::ZERO,
+        accepted: false,
+    }];
+    let mut last: Option<Solution> = None;
+    let finish = |steps, stop, accepted, last: Option<Solution>| {
+        last.map(|last| CclReport {
+            steps,
+            stop,
+            accepted,
+            last,
+        })
+    };
+    for iteration in 1..=settings.max_iter {
+        let mut linearised = base.clone();
+        linearised.add_objective(
+            Objective::trace_with(&xk, pair.y) + Objective::trace_with(&yk, pair.x),
+        )?;
+        let solution = match linearised.solve(&settings.solver) {
+            Ok(s) => s,
+            Err(e) if last.is_some() => {
+                return Ok(finish(steps, CclStop::SolverFailed(e), None, last));
+            }
+            Err(e) => return Err(e),
+        };
+        let (x, y) = (solution.value_sym(pair.x)?, solution.value_sym(pair.y)?);
+        let objective = (&xk * &y).trace() + (&yk * &x).trace();
+        let trace_gap = (&x * &y).trace() - n;
+        let verdict = accept(&solution)?;
+        steps.push(CclStep {
+            iteration,
+            objective: Some(objective),
+            trace_gap,
+            status: solution.status,
+            solver_iterations: solution.iterations,
+            solve_time: solution.total_time,
+            accepted: verdict.is_some(),
+        });
+        // t_{k+1} <= t_k needs (X_{k-1}, Y_{k-1}) feasible, which the given point need not be
+        // (it certifies another gamma): the stall test starts at iteration 3.
+        let before = steps[iteration - 1].objective.filter(|_| iteration >= 3);
+        (xk, yk, last) = (x, y, Some(solution));
+        if let Some(t) = verdict {
+            return Ok(finish(steps, CclStop::Accepted, Some(t), last));
+        }
+        if trace_gap <= settings.tol * n {
+            return Ok(finish(steps, CclStop::TraceGap, None, last));
+        }
+        if let Some(before) = before
+            && before - objective <= settings.stall_tol * objective.abs()
+        {
+            return Ok(finish(steps, CclStop::Stalled, None, last));
+        }
+    }
+    Ok(finish(steps, CclStop::MaxIterations, None, last))
 }
 
 fn values(s: &Solution, pair: CclPair) -> Result<(DMatrix<f64>, DMatrix<f64>), LmiError> {

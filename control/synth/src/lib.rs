@@ -5,6 +5,7 @@ pub mod h2;
 pub mod hinf;
 pub mod lmi;
 pub mod smc;
+pub mod tool;
 
 pub use ccl::{CclPair, CclReport, CclSettings, CclStep, CclStop, ccl};
 pub use lmi::{

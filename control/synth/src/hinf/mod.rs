@@ -41,7 +41,8 @@ use std::time::{Duration, Instant};
 
 use eha_control::controller::HinfPiFfGains;
 
-pub use ccl_design::{CclDesignSettings, CclLog, CclOuterStep, CclStart, SolverRecord, ccl_from};
+pub use crate::ccl::ccl_from;
+pub use ccl_design::{CclDesignSettings, CclLog, CclOuterStep, CclStart, SolverRecord};
 pub use error::HinfError;
 pub use nonsmooth::{NonsmoothLog, NonsmoothRun, NonsmoothSettings, NonsmoothStep, NonsmoothStop};
 pub use plant::{DesignModel, HinfProblem, Verification};

@@ -3,6 +3,7 @@
 use eha_control::ParamError;
 use eha_control::analysis::AnalysisError;
 use eha_control::model::DesignError;
+use eha_control::sliding::SlidingError;
 
 use crate::ccl::CclStop;
 use crate::lmi::LmiError;
@@ -68,6 +69,28 @@ pub enum SmcError {
         value: f64,
         required: f64,
     },
+}
+
+/// The regular form and the reaching law moved to eha-control with their own error; each
+/// variant maps onto the one of the same meaning, so callers matching on `SmcError` (e.g.
+/// `InvalidArgument { field: "reaching.q", .. }`) see no difference.
+impl From<SlidingError> for SmcError {
+    fn from(e: SlidingError) -> Self {
+        match e {
+            SlidingError::Param(e) => SmcError::Param(e),
+            SlidingError::Design(e) => SmcError::Design(e),
+            SlidingError::InvalidArgument {
+                field,
+                value,
+                accepted,
+            } => SmcError::InvalidArgument {
+                field,
+                value,
+                accepted,
+            },
+            SlidingError::ZeroInput => SmcError::ZeroInput,
+        }
+    }
 }
 
 impl SmcError {
