@@ -210,8 +210,9 @@ pub struct H2Config {
     /// Discrete reference model, input r (m), output yr (m); `d` must be zero (yr is computed
     /// from the model state before r of the same period is known).
     pub reference_model: StateSpaceConfig,
-    /// (B.3): input e2 (m), output u (V).
-    pub controller: StateSpaceConfig,
+    /// (B.3): input e2 (m), output u (V). (Not named `controller`: that key tags the
+    /// controller kind in gains files.)
+    pub feedback: StateSpaceConfig,
 }
 
 /// Which discretisation of the Appendix D model a sliding-mode law uses.
@@ -275,6 +276,17 @@ pub enum ReferenceConfig {
     Sine { amplitude: f64, freq_hz: f64 },
     /// A CSV trajectory with columns t,r (and optional dr, d2r).
     Csv { path: String },
+    /// Stepped sines r = A (1 - cos w t) for frequency response (Fig. 4.7): each frequency
+    /// [rad/s] runs `settle_cycles` periods (and at least `settle_s` seconds, rounded up to whole
+    /// periods), then `cycles` periods to be measured.
+    SteppedSine {
+        amplitude: f64,
+        freqs_rad_s: Vec<f64>,
+        cycles: u32,
+        settle_cycles: u32,
+        #[serde(default)]
+        settle_s: f64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -113,8 +113,8 @@ fn validate_h2(field: &str, h2: &crate::H2Config) -> Result<(), Violation> {
         1,
         1,
     )?;
-    let nk = state_space(&format!("{field}.controller"), &h2.controller, 1, 1)?;
-    for (name, n) in [("reference_model", nr), ("controller", nk)] {
+    let nk = state_space(&format!("{field}.feedback"), &h2.feedback, 1, 1)?;
+    for (name, n) in [("reference_model", nr), ("feedback", nk)] {
         if n > MAX_H2_ORDER {
             return Err(bad(
                 format!("{field}.{name}.a"),
@@ -356,6 +356,56 @@ impl Config {
                 if path.is_empty() {
                     return Err(bad("reference.path", "\"\"", "the path of a CSV file"));
                 }
+            }
+            ReferenceConfig::SteppedSine {
+                amplitude,
+                freqs_rad_s,
+                cycles,
+                settle_cycles,
+                settle_s,
+            } => {
+                // r = A (1 - cos) spans [0, 2A].
+                if !(amplitude.is_finite() && *amplitude > 0.0 && 2.0 * amplitude < half) {
+                    return Err(bad(
+                        "reference.amplitude",
+                        amplitude,
+                        format!("a number > 0 with 2 * amplitude inside the half stroke {half} m"),
+                    ));
+                }
+                let max = eha_control::reference::MAX_FREQUENCIES;
+                if freqs_rad_s.is_empty() || freqs_rad_s.len() > max {
+                    return Err(bad(
+                        "reference.freqs_rad_s",
+                        format!("{} frequencies", freqs_rad_s.len()),
+                        format!("1 to {max} frequencies"),
+                    ));
+                }
+                // Below Nyquist, pi / Ts: a sine the loop cannot sample measures nothing.
+                let nyquist = std::f64::consts::PI * self.control_loop.rate_hz;
+                for (i, w) in freqs_rad_s.iter().enumerate() {
+                    if !(w.is_finite() && *w > 0.0 && *w < nyquist) {
+                        return Err(bad(
+                            format!("reference.freqs_rad_s[{i}]"),
+                            w,
+                            format!("a frequency in (0, {nyquist:.1}) rad/s (below Nyquist)"),
+                        ));
+                    }
+                }
+                if !(1..=100_000).contains(cycles) {
+                    return Err(bad(
+                        "reference.cycles",
+                        cycles,
+                        "1 to 100000 measured periods per frequency",
+                    ));
+                }
+                if *settle_cycles > 100_000 {
+                    return Err(bad(
+                        "reference.settle_cycles",
+                        settle_cycles,
+                        "0 to 100000 settling periods per frequency",
+                    ));
+                }
+                non_negative("reference.settle_s", *settle_s)?;
             }
         }
         Ok(())

@@ -10,7 +10,10 @@ use std::time::Instant;
 
 use criterion::Criterion;
 use eha_control::EhaParams;
-use eha_control::controller::{ControlInput, Controller, HinfPiFf, HinfPiFfGains, Pid, PidGains};
+use eha_control::controller::{
+    ControlInput, Controller, H2Controller, HinfPiFf, HinfPiFfGains, Pid, PidGains, SisoStateSpace,
+    SlidingMode, SlidingModeSettings, SlidingUncertainty,
+};
 use eha_control::estimator::{Ekf, EkfConfig, StateEstimate};
 use eha_control::reference::RefSample;
 
@@ -112,6 +115,54 @@ fn pid() -> Pid {
     Pid::new(gains, TS, 10.0).unwrap()
 }
 
+/// The shipped H2 design (order 4 with a first-order reference model), read from its gains file.
+fn h2() -> H2Controller {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/shipped/gains/eha-h2.toml"
+    );
+    let text = std::fs::read_to_string(path).expect("shipped H2 gains");
+    let file: toml::Table = text.parse().expect("gains TOML");
+    let block = |name: &str| {
+        let t = file["gains"][name].as_table().expect("state-space table");
+        let m = |k: &str| -> Vec<Vec<f64>> {
+            t[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|row| {
+                    row.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|v| v.as_float().unwrap())
+                        .collect()
+                })
+                .collect()
+        };
+        SisoStateSpace::from_rows(&m("a"), &m("b"), &m("c"), &m("d")).unwrap()
+    };
+    H2Controller::new(block("reference_model"), block("feedback")).unwrap()
+}
+
+fn rsmc() -> SlidingMode {
+    SlidingMode::new(
+        "rsmc",
+        &EhaParams::THESIS,
+        TS,
+        SlidingModeSettings::THESIS_RSMC,
+    )
+    .unwrap()
+}
+
+/// The Wang 2008-style law: LQR surface (config/shipped/sim.toml), no uncertainty bounds.
+fn wang() -> SlidingMode {
+    let settings = SlidingModeSettings {
+        surface: [1265.05, 156.316],
+        uncertainty: SlidingUncertainty::None,
+        ..SlidingModeSettings::THESIS_RSMC
+    };
+    SlidingMode::new("wang_smc", &EhaParams::THESIS, TS, settings).unwrap()
+}
+
 fn bench_ticks(c: &mut Criterion) {
     let mut ekf = Ekf::new(EhaParams::THESIS, EkfConfig::for_encoder(RES, TS), 0.0).unwrap();
     let seq = sequence();
@@ -127,6 +178,12 @@ fn bench_ticks(c: &mut Criterion) {
     c.bench_function("tick/ekf+hinf_pi_ff", |b| b.iter(|| black_box(l.tick())));
     let mut l = Loop::new(pid());
     c.bench_function("tick/ekf+pid", |b| b.iter(|| black_box(l.tick())));
+    let mut l = Loop::new(h2());
+    c.bench_function("tick/ekf+h2", |b| b.iter(|| black_box(l.tick())));
+    let mut l = Loop::new(rsmc());
+    c.bench_function("tick/ekf+rsmc", |b| b.iter(|| black_box(l.tick())));
+    let mut l = Loop::new(wang());
+    c.bench_function("tick/ekf+wang_smc", |b| b.iter(|| black_box(l.tick())));
 }
 
 /// Times single ticks (the timer's own cost, some tens of ns, is included).
@@ -160,5 +217,8 @@ fn main() {
     if std::env::args().any(|a| a == "--bench") {
         tail("tail tick/ekf+hinf_pi_ff", Loop::new(hinf()));
         tail("tail tick/ekf+pid", Loop::new(pid()));
+        tail("tail tick/ekf+h2", Loop::new(h2()));
+        tail("tail tick/ekf+rsmc", Loop::new(rsmc()));
+        tail("tail tick/ekf+wang_smc", Loop::new(wang()));
     }
 }

@@ -61,9 +61,51 @@ pub fn controller(
             };
             Box::new(Pid::new(gains, ts, max_volts).map_err(|e| bad(e.to_string()))?)
         }
-        // TEMPORARY (this session): wired up by the run-time controllers work.
-        ControllerKind::H2 | ControllerKind::Rsmc | ControllerKind::WangSmc => {
-            return Err(bad("not wired into the daemon yet".into()));
+        ControllerKind::H2 => {
+            use eha_control::controller::{H2Block, H2Controller, SisoStateSpace};
+            let Some(h2) = &config.controller.h2 else {
+                return Err(bad(
+                    "no [controller.h2] matrices in the configuration: design them with \
+                     `eha-synth --method h2` and load the gains file with --gains"
+                        .into(),
+                ));
+            };
+            let block = |ss: &eha_config::StateSpaceConfig, role: H2Block| {
+                SisoStateSpace::from_rows(&ss.a, &ss.b, &ss.c, &ss.d)
+                    .map_err(|e| bad(e.in_block(role).to_string()))
+            };
+            let reference_model = block(&h2.reference_model, H2Block::ReferenceModel)?;
+            let k = block(&h2.feedback, H2Block::Controller)?;
+            Box::new(H2Controller::new(reference_model, k).map_err(|e| bad(e.to_string()))?)
+        }
+        ControllerKind::Rsmc | ControllerKind::WangSmc => {
+            use eha_config::{SmcModel, SmcUncertainty};
+            use eha_control::controller::{SlidingMode, SlidingModeSettings, SlidingUncertainty};
+            use eha_control::sliding::DesignModel;
+            let c = if kind == ControllerKind::Rsmc {
+                &config.controller.rsmc
+            } else {
+                &config.controller.wang_smc
+            };
+            let settings = SlidingModeSettings {
+                surface: c.surface,
+                model: match c.model {
+                    SmcModel::Zoh => DesignModel::Zoh,
+                    SmcModel::Euler => DesignModel::Euler,
+                },
+                q: c.q,
+                epsilon: c.epsilon,
+                feedforward: c.feedforward,
+                uncertainty: match c.uncertainty {
+                    SmcUncertainty::PerStep => SlidingUncertainty::PerStep,
+                    SmcUncertainty::Envelope => SlidingUncertainty::Envelope,
+                    SmcUncertainty::None => SlidingUncertainty::None,
+                },
+            };
+            Box::new(
+                SlidingMode::new(kind.name(), &config.eha_params(), ts, settings)
+                    .map_err(|e| bad(e.to_string()))?,
+            )
         }
     })
 }
@@ -104,18 +146,37 @@ pub fn reference(config: &Config) -> Result<Reference, AssembleError> {
                     .map_err(|e| AssembleError::Reference(format!("{path}: {e}")))?,
             )
         }
+        ReferenceConfig::SteppedSine {
+            amplitude,
+            freqs_rad_s,
+            cycles,
+            settle_cycles,
+            settle_s,
+        } => Reference::SteppedSine(
+            eha_control::reference::SteppedSine::new(
+                *amplitude,
+                freqs_rad_s,
+                *cycles,
+                *settle_cycles,
+                *settle_s,
+            )
+            .map_err(|e| AssembleError::Reference(e.to_string()))?,
+        ),
     };
     r.validate()
         .map_err(|e| AssembleError::Reference(e.to_string()))?;
     Ok(r)
 }
 
-/// Everything the loop runs.
+/// Everything the loop runs: the bank of every controller the configuration can build, with
+/// the configured one active; no switch schedule and no request port (the caller adds them).
 pub fn parts(config: &Config) -> Result<LoopParts, AssembleError> {
     Ok(LoopParts {
-        controller: controller(config, config.controller.kind)?,
+        bank: crate::control_loop::ControllerBank::from_config(config)?,
         ekf: estimator(config)?,
         reference: reference(config)?,
+        schedule: Vec::new(),
+        port: None,
     })
 }
 
@@ -130,5 +191,20 @@ pub fn reference_label(config: &Config) -> String {
             format!("sine {amplitude} m (1 - cos) at {freq_hz} Hz")
         }
         ReferenceConfig::Csv { path } => format!("CSV {path}"),
+        ReferenceConfig::SteppedSine {
+            amplitude,
+            freqs_rad_s,
+            ..
+        } => {
+            let (lo, hi) = freqs_rad_s
+                .iter()
+                .fold((f64::INFINITY, 0.0_f64), |(lo, hi), w| {
+                    (lo.min(*w), hi.max(*w))
+                });
+            format!(
+                "stepped sines {amplitude} m (1 - cos), {} frequencies {lo}..{hi} rad/s",
+                freqs_rad_s.len()
+            )
+        }
     }
 }

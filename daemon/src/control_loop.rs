@@ -3,19 +3,33 @@
 //! Runs on its own thread and owns the rig while it runs. Inside a period it does not
 //! allocate, lock, log or block on anything but the HAL: errors leave the loop as plain
 //! `Copy` values and are only formatted after the rig is in the safe state.
+//!
+//! Controllers are switched at a tick boundary (see [`bank`], [`switching`], [`schedule`]):
+//! the incoming one is reset, initialised bumplessly from this tick's input and the command
+//! applied last, and stepped in the same tick.
+
+pub mod bank;
+pub mod schedule;
+#[cfg(test)]
+mod switch_tests;
+pub mod switching;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use eha_config::OverrunPolicy;
-use eha_control::controller::{ControlInput, Controller};
+use eha_control::controller::ControlInput;
 use eha_control::estimator::Ekf;
 use eha_control::reference::Reference;
 use eha_hal::{Error as _, ErrorKind, Rig};
 
 use crate::rt::{self, RtReport};
 use crate::telemetry::TickRecord;
+pub use bank::{ControllerBank, ControllerId};
+pub use schedule::{ScheduledSwitch, SwitchAt};
+use switching::SwitchRequest;
+pub use switching::{SwitchError, SwitchHandle, SwitchPort};
 
 /// Timing and limits of the loop.
 #[derive(Debug, Clone)]
@@ -32,17 +46,24 @@ pub struct LoopSettings {
 }
 
 /// What the loop runs: built outside the loop thread, moved in.
+#[derive(Debug)]
 pub struct LoopParts {
-    pub controller: Box<dyn Controller>,
+    /// Every controller the loop may switch to; its active entry runs.
+    pub bank: ControllerBank,
     pub ekf: Ekf,
     pub reference: Reference,
+    /// Switches at fixed ticks, sorted by tick (see [`schedule::resolve`]).
+    pub schedule: Vec<ScheduledSwitch>,
+    /// Switch requests from another thread (see [`switching::channel`]).
+    pub port: Option<SwitchPort>,
 }
 
-impl std::fmt::Debug for LoopParts {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LoopParts")
-            .field("controller", &self.controller.name())
-            .finish_non_exhaustive()
+impl LoopParts {
+    /// The request ends for these parts: the handle goes to the sender's thread.
+    pub fn switch_channel(&mut self, capacity: usize) -> SwitchHandle {
+        let (handle, port) = switching::channel(&self.bank, capacity);
+        self.port = Some(port);
+        handle
     }
 }
 
@@ -61,6 +82,10 @@ pub struct LoopStats {
     pub dropped_records: u64,
     /// Periods in which the sample's sequence number did not advance (real-time mode).
     pub stale_samples: u64,
+    /// Controller switches made.
+    pub switches: u64,
+    /// Switch requests that changed nothing (to the active controller, or to an empty slot).
+    pub ignored_switches: u64,
 }
 
 /// Why the loop stopped early.
@@ -113,6 +138,8 @@ pub struct LoopOutcome<R> {
     pub fault: Option<(LoopFault, String)>,
     /// Error of the final safe-state write, if it failed.
     pub safe_state_error: Option<String>,
+    /// The EKF's innovation statistics over the run.
+    pub innovation: eha_control::estimator::InnovationStats,
 }
 
 /// Runs the loop on a new thread and waits for it.
@@ -179,6 +206,7 @@ pub fn run_on_current_thread<R: Rig>(
         rt: report,
         fault,
         safe_state_error,
+        innovation: parts.ekf.innovation_stats(),
     }
 }
 
@@ -197,6 +225,7 @@ fn run_periods<R: Rig>(
     let mut k: u64 = 0;
     let mut u_prev = 0.0;
     let mut last_seq = u64::MAX;
+    let mut next_scheduled = 0;
     while k < s.periods && !stop.load(Ordering::Relaxed) {
         let scheduled = t0 + k * s.period_ns;
         if !s.lockstep {
@@ -234,7 +263,14 @@ fn run_periods<R: Rig>(
             estimate,
             u_prev,
         };
-        let u_raw = parts.controller.step(&input);
+        let switched = switch_due(k, parts, &mut next_scheduled, stats);
+        let controller = parts.bank.active_mut();
+        if switched {
+            // Bank entries come back with the state of their last stint: start afresh.
+            controller.reset();
+            controller.init_bumpless(&input, u_prev);
+        }
+        let u_raw = controller.step(&input);
         // Limits: a non-finite command is a controller defect; the pump gets zero.
         let u = if u_raw.is_finite() {
             u_raw.clamp(-s.max_volts, s.max_volts)
@@ -280,6 +316,8 @@ fn run_periods<R: Rig>(
             u,
             e: reference.r - x_for_error,
             saturated: u_raw.abs() >= s.max_volts || !u_raw.is_finite(),
+            controller: parts.bank.active(),
+            switched,
             lateness_ns: if s.lockstep {
                 0
             } else {
@@ -296,6 +334,48 @@ fn run_periods<R: Rig>(
             account_overrun(t0, &mut k, s, stats);
         }
     }
+}
+
+/// At the start of tick k: makes the scheduled switch that is due, else takes one request from
+/// outside. True when another controller (or a new one) runs from this tick. Moves boxes
+/// only; a replaced controller goes back out through the port.
+#[inline]
+fn switch_due(k: u64, parts: &mut LoopParts, next: &mut usize, stats: &mut LoopStats) -> bool {
+    // `<=`: under the skip policy the due tick itself may have been skipped.
+    let changed = if let Some(sw) = parts.schedule.get(*next)
+        && sw.tick <= k
+    {
+        *next += 1;
+        parts.bank.activate(sw.to)
+    } else {
+        let Some(port) = parts.port.as_mut() else {
+            return false;
+        };
+        match port.take() {
+            None => return false,
+            Some(SwitchRequest::To(id)) => parts.bank.activate(id),
+            Some(SwitchRequest::Install { slot, controller }) => {
+                match parts.bank.install(slot, controller) {
+                    Ok(old) => {
+                        if let Some(old) = old {
+                            port.give_back(old);
+                        }
+                        true
+                    }
+                    Err(refused) => {
+                        port.give_back(refused);
+                        false
+                    }
+                }
+            }
+        }
+    };
+    if changed {
+        stats.switches += 1;
+    } else {
+        stats.ignored_switches += 1;
+    }
+    changed
 }
 
 /// Lockstep runs are not real-time: there the loop waits for the writer, so no record is
@@ -345,7 +425,7 @@ fn account_overrun(t0: u64, k: &mut u64, s: &LoopSettings, stats: &mut LoopStats
 mod tests {
     use super::*;
     use eha_config::Config;
-    use eha_control::controller::ControlInput;
+    use eha_control::controller::{ControlInput, Controller};
     use eha_hal::{Lifecycle, PositionSensor, TruthTap};
     use eha_sim::{InProcessRig, SimRigConfig};
 
@@ -380,7 +460,7 @@ mod tests {
         rig.configure().unwrap();
         rig.activate().unwrap();
         let mut parts = crate::assemble::parts(&config).unwrap();
-        parts.controller = controller;
+        parts.bank = ControllerBank::single(controller);
         let settings = LoopSettings {
             period_ns: 1_000_000,
             periods: 50,

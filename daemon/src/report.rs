@@ -94,16 +94,134 @@ pub fn timing(records: &[TickRecord], stats: LoopStats) -> Timing {
     }
 }
 
+/// The estimator's health over a run (eha_control's `InnovationStats`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct EstimatorReport {
+    pub updates: u64,
+    pub missing: u64,
+    pub gated: u64,
+    pub numerical_faults: u64,
+    /// Mean innovation [m].
+    pub innovation_mean: f64,
+    /// Mean normalised innovation squared.
+    pub nis_mean: f64,
+}
+
+impl From<eha_control::estimator::InnovationStats> for EstimatorReport {
+    fn from(s: eha_control::estimator::InnovationStats) -> Self {
+        Self {
+            updates: s.count,
+            missing: s.missing,
+            gated: s.gated,
+            numerical_faults: s.numerical_faults,
+            innovation_mean: s.mean,
+            nis_mean: s.nis_mean,
+        }
+    }
+}
+
+/// Ticks after a switch over which the incoming controller's own period-to-period change is
+/// measured, for comparison with the jump at the switch.
+pub const SWITCH_WINDOW: usize = 50;
+
+/// |u_k - u_{k-1}| statistics over a window of ticks [V].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StepChange {
+    /// Ticks in the window (fewer than [`SWITCH_WINDOW`] when the run or the next switch
+    /// comes first).
+    pub ticks: usize,
+    pub median: f64,
+    pub max: f64,
+}
+
+/// One controller switch as the recording shows it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SwitchReport {
+    pub tick: u64,
+    /// [s]
+    pub t: f64,
+    pub from: String,
+    pub to: String,
+    /// Command jump |u_k - u_{k-1}| at the switch tick [V] (applied commands).
+    pub jump: f64,
+    /// The incoming controller's own |u_j - u_{j-1}| over the ticks after the switch tick.
+    pub after: StepChange,
+}
+
+/// The switches of a run, from the per-tick controller ids (`names` by id; `initial`: the id
+/// the run started with). A record marked `switched`, or whose id differs from the previous
+/// record's, is a switch. Before the first record the command was 0 V (the loop's u_{-1}).
+pub fn switches(records: &[TickRecord], names: &[String], initial: u8) -> Vec<SwitchReport> {
+    let name = |id: u8| {
+        names
+            .get(usize::from(id))
+            .cloned()
+            .unwrap_or_else(|| format!("#{id}"))
+    };
+    // (controller, u) of the record before record i.
+    let before = |i: usize| match i {
+        0 => (initial, 0.0),
+        _ => (records[i - 1].controller, records[i - 1].u),
+    };
+    let at: Vec<usize> = (0..records.len())
+        .filter(|&i| records[i].switched || records[i].controller != before(i).0)
+        .collect();
+    at.iter()
+        .enumerate()
+        .map(|(n, &i)| {
+            let end = at
+                .get(n + 1)
+                .copied()
+                .unwrap_or(records.len())
+                .min(i + 1 + SWITCH_WINDOW);
+            let mut changes: Vec<f64> = (i + 1..end)
+                .map(|j| (records[j].u - records[j - 1].u).abs())
+                .collect();
+            changes.sort_by(f64::total_cmp);
+            let (from, u_before) = before(i);
+            SwitchReport {
+                tick: records[i].k,
+                t: records[i].t,
+                from: name(from),
+                to: name(records[i].controller),
+                jump: (records[i].u - u_before).abs(),
+                after: StepChange {
+                    ticks: changes.len(),
+                    median: median(&changes),
+                    max: changes.last().copied().unwrap_or(0.0),
+                },
+            }
+        })
+        .collect()
+}
+
+/// Median of sorted values; 0 for none.
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    match n {
+        0 => 0.0,
+        _ if n % 2 == 1 => sorted[n / 2],
+        _ => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
+    }
+}
+
 /// Everything a run reports.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RunSummary {
+    /// The controller the run started with.
     pub controller: String,
+    /// Controller names by the id recorded per tick (the CSV's `controller` column).
+    pub controllers: Vec<String>,
+    /// Every controller switch of the run, in order.
+    pub switches: Vec<SwitchReport>,
     pub reference: String,
     pub mode: String,
     pub period_s: f64,
     pub duration_s: f64,
     pub tracking: Tracking,
     pub timing: Timing,
+    /// The EKF's innovations: a consistent filter has `nis_mean` about 1.
+    pub estimator: EstimatorReport,
     pub realtime: String,
     pub wall_time_s: f64,
     /// Simulated seconds per wall second.
@@ -180,12 +298,48 @@ impl fmt::Display for RunSummary {
             "  {:<28} {} dropped, {} stale samples",
             "telemetry", ti.stats.dropped_records, ti.stats.stale_samples
         )?;
+        let e = &self.estimator;
+        writeln!(
+            f,
+            "  {:<28} {} updates, {} missing, {} gated, {} faults; mean {:.2e} m, NIS {:.3}",
+            "EKF innovations",
+            e.updates,
+            e.missing,
+            e.gated,
+            e.numerical_faults,
+            e.innovation_mean,
+            e.nis_mean
+        )?;
         writeln!(f, "  {:<28} {}", "real-time", self.realtime)?;
         writeln!(
             f,
             "  {:<28} {:.3} s ({:.1}x real time)",
             "wall time", self.wall_time_s, self.speed_vs_realtime
         )?;
+        if !self.switches.is_empty() {
+            writeln!(
+                f,
+                "  switches: jump |u_k - u_k-1| at the switch tick, then the incoming controller's own"
+            )?;
+            writeln!(
+                f,
+                "    {:>7} {:>9}  {:<26} {:>10}   own |du| median / max after",
+                "tick", "time", "from -> to", "jump"
+            )?;
+            for s in &self.switches {
+                writeln!(
+                    f,
+                    "    {:>7} {:>7.3} s  {:<26} {:>8.4} V   {:.4} / {:.4} V ({} ticks)",
+                    s.tick,
+                    s.t,
+                    format!("{} -> {}", s.from, s.to),
+                    s.jump,
+                    s.after.median,
+                    s.after.max,
+                    s.after.ticks
+                )?;
+            }
+        }
         if let Some(fault) = &self.fault {
             writeln!(f, "  {:<28} {fault}", "FAULT")?;
         }

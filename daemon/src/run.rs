@@ -10,6 +10,7 @@ use eha_hal::Lifecycle;
 use eha_hal::shm::{ShmConfig, ShmMode, ShmRig};
 
 use crate::assemble::{self, AssembleError};
+use crate::control_loop::schedule::{self, ScheduleError, SwitchAt};
 use crate::control_loop::{self, LoopSettings};
 use crate::plot;
 use crate::report::{self, RunSummary};
@@ -28,12 +29,28 @@ pub struct RunOptions {
     pub out_dir: PathBuf,
     /// The simulator binary to start when `backend.sim.spawn` is set.
     pub sim_bin: Option<PathBuf>,
+    /// Controller switches at fixed times (`ehad --switch T:NAME`), in any order.
+    pub switches: Vec<SwitchAt>,
+}
+
+impl RunOptions {
+    /// A run of `config` into `out_dir`: default simulator binary, no switches.
+    pub fn new(config: Config, out_dir: impl Into<PathBuf>) -> Self {
+        RunOptions {
+            config,
+            out_dir: out_dir.into(),
+            sim_bin: None,
+            switches: Vec::new(),
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     #[error(transparent)]
     Assemble(#[from] AssembleError),
+    #[error(transparent)]
+    Schedule(#[from] ScheduleError),
     #[error("cannot create the run directory {path}: {source}")]
     OutDir {
         path: String,
@@ -69,8 +86,12 @@ fn write_file(path: &Path, text: &str) -> Result<(), RunError> {
 /// `RunSummary::fault`), so that the recording and the report are never lost.
 pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunError> {
     let config = &opts.config;
-    let parts = assemble::parts(config)?;
-    let controller_name = parts.controller.name().to_string();
+    let periods = (config.run.duration * config.control_loop.rate_hz).round() as u64;
+    let mut parts = assemble::parts(config)?;
+    parts.schedule = schedule::resolve(&opts.switches, &parts.bank, config.period(), periods)?;
+    let controller_name = parts.bank.active_name().to_string();
+    let controller_names: Vec<String> = parts.bank.names().map(str::to_string).collect();
+    let initial_id = parts.bank.active();
 
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| RunError::OutDir {
         path: opts.out_dir.display().to_string(),
@@ -146,7 +167,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
     let period_ns = (1e9 / config.control_loop.rate_hz).round() as u64;
     let settings = LoopSettings {
         period_ns,
-        periods: (config.run.duration * config.control_loop.rate_hz).round() as u64,
+        periods,
         lockstep,
         max_volts: config.actuator.max_volts,
         overrun_policy: config.control_loop.overrun_policy,
@@ -203,12 +224,15 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
     let plot_path = opts.out_dir.join("run.svg");
     let summary = RunSummary {
         controller: controller_name,
+        switches: report::switches(records, &controller_names, initial_id),
+        controllers: controller_names,
         reference: assemble::reference_label(config),
         mode: sim_cfg.mode.name().to_string(),
         period_s: config.period(),
         duration_s: sim_seconds,
         tracking: report::tracking(records, config.sensor.resolution),
         timing: report::timing(records, outcome.stats),
+        estimator: outcome.innovation.into(),
         realtime: rt_text,
         wall_time_s: wall,
         speed_vs_realtime: if wall > 0.0 { sim_seconds / wall } else { 0.0 },

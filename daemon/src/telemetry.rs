@@ -40,6 +40,10 @@ pub struct TickRecord {
     pub e: f64,
     /// The command hit the saturation limit.
     pub saturated: bool,
+    /// Bank id of the controller that ran this tick (names in the run summary).
+    pub controller: u8,
+    /// A switch to that controller happened at the start of this tick.
+    pub switched: bool,
     /// Wall-clock figures; kept out of the CSV so that lockstep runs are reproducible to the byte.
     #[serde(skip)]
     pub lateness_ns: u64,

@@ -1,11 +1,15 @@
 //! Run-time controllers. Each is a pure, allocation-free `step` from the reference and the
 //! measured or estimated state to a command in volts (before the loop's limits).
 
+pub mod h2;
 pub mod hinf_pi_ff;
 pub mod pid;
+pub mod sliding_mode;
 
+pub use h2::*;
 pub use hinf_pi_ff::{HinfPiFf, HinfPiFfGains};
 pub use pid::{Pid, PidGains};
+pub use sliding_mode::*;
 
 use crate::estimator::StateEstimate;
 use crate::reference::RefSample;

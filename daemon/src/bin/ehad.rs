@@ -7,6 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 use eha_config::{Config, ControllerKind, SimMode};
+use eha_daemon::control_loop::{ControllerBank, SwitchAt, schedule};
 use eha_daemon::run::{RunOptions, run};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -30,7 +31,7 @@ struct Cli {
     /// Length of the run [s].
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
-    /// Controller to run (hinf_pi_ff, pid).
+    /// Controller to start with (hinf_pi_ff, pid, h2, rsmc, wang_smc).
     #[arg(long, value_name = "NAME")]
     controller: Option<String>,
     /// Gains file written by eha-synth; selects its controller. Refused when it was designed
@@ -52,6 +53,10 @@ struct Cli {
     /// How long to wait for the simulator [ms].
     #[arg(long, value_name = "MS")]
     connect_timeout_ms: Option<u64>,
+    /// Switch to controller NAME at time T [s] (tick round(T / Ts)), bumplessly; repeatable.
+    /// Every controller the configuration can build is ready before the run starts.
+    #[arg(long = "switch", value_name = "T:NAME")]
+    switches: Vec<String>,
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -93,6 +98,22 @@ fn load(cli: &Cli) -> Result<Config, String> {
     Ok(config)
 }
 
+/// The --switch values, checked against the controllers this configuration builds and the
+/// length of the run before anything starts.
+fn switches(cli: &Cli, config: &Config) -> Result<Vec<SwitchAt>, String> {
+    let parsed = cli
+        .switches
+        .iter()
+        .map(|s| s.parse::<SwitchAt>().map_err(|e| e.to_string()))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !parsed.is_empty() {
+        let bank = ControllerBank::from_config(config).map_err(|e| e.to_string())?;
+        let periods = (config.run.duration * config.control_loop.rate_hz).round() as u64;
+        schedule::resolve(&parsed, &bank, config.period(), periods).map_err(|e| e.to_string())?;
+    }
+    Ok(parsed)
+}
+
 fn default_out_dir(config: &Config) -> PathBuf {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -108,7 +129,8 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    let config = match load(&cli) {
+    let loaded = load(&cli).and_then(|c| switches(&cli, &c).map(|s| (c, s)));
+    let (config, switches) = match loaded {
         Ok(c) => c,
         Err(e) => {
             eprintln!("ehad: {e}");
@@ -127,6 +149,7 @@ fn main() -> ExitCode {
         config,
         out_dir,
         sim_bin: cli.sim_bin.clone(),
+        switches,
     };
     match run(&opts, stop) {
         Ok(summary) => {
