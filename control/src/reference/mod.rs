@@ -6,12 +6,14 @@
 
 mod error;
 mod quasi_step;
+mod stepped_sine;
 mod table;
 
 use std::f64::consts::TAU;
 
 pub use error::ReferenceError;
 pub use quasi_step::{QuasiStep, StepPoint};
+pub use stepped_sine::{MAX_FREQUENCIES, SineSegment, SteppedSine};
 pub use table::TableRef;
 
 /// The reference and its first two time derivatives at one instant.
@@ -38,6 +40,8 @@ pub enum Reference {
     Sine { amplitude: f64, freq_hz: f64 },
     /// A trajectory loaded from a table (CSV).
     Table(TableRef),
+    /// Stepped sines `A (1 - cos w_j t)` for frequency response (Fig. 4.7).
+    SteppedSine(SteppedSine),
 }
 
 impl Reference {
@@ -62,6 +66,7 @@ impl Reference {
             Self::QuasiStep(_) => "quasi_step",
             Self::Sine { .. } => "sine",
             Self::Table(_) => "table",
+            Self::SteppedSine(_) => "stepped_sine",
         }
     }
 
@@ -84,7 +89,7 @@ impl Reference {
                     })
                 }
             }
-            Self::QuasiStep(_) | Self::Table(_) => Ok(()),
+            Self::QuasiStep(_) | Self::Table(_) | Self::SteppedSine(_) => Ok(()),
         }
     }
 
@@ -95,6 +100,7 @@ impl Reference {
             Self::QuasiStep(q) => q.at(t),
             Self::Sine { amplitude, freq_hz } => sine(*amplitude, *freq_hz, t),
             Self::Table(table) => table.at(t),
+            Self::SteppedSine(s) => s.at(t),
         }
     }
 }
@@ -253,8 +259,9 @@ mod tests {
             Reference::QuasiStep(QuasiStep::default()),
             Reference::sine(0.01, 1.0).unwrap(),
             Reference::Table(TableRef::from_csv_str("t,r\n0,0\n1,1\n").unwrap()),
+            Reference::SteppedSine(SteppedSine::new(5e-4, &[10.0], 1, 1, 0.0).unwrap()),
         ];
         let names: Vec<_> = kinds.iter().map(Reference::name).collect();
-        assert_eq!(names, ["d4", "quasi_step", "sine", "table"]);
+        assert_eq!(names, ["d4", "quasi_step", "sine", "table", "stepped_sine"]);
     }
 }
