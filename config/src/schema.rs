@@ -21,6 +21,12 @@ pub struct Config {
     pub reference: ReferenceConfig,
     pub backend: BackendConfig,
     pub run: RunConfig,
+    /// The service's operator control plane (`ehad serve`).
+    #[serde(default)]
+    pub control: ControlConfig,
+    /// Recordings made by `ehactl record start` in service mode.
+    #[serde(default)]
+    pub recording: RecordingConfig,
 }
 
 /// PLANT.md 1.1 and the truth-model options of 1.2.
@@ -342,6 +348,52 @@ pub struct RunConfig {
     pub duration: f64,
     /// Where the CSV, plot and summary go.
     pub out_dir: String,
+}
+
+/// The Unix-socket control plane. Requests that move the rig are accepted only from members
+/// of `operator_group` (and root); `status`, `stats` and `watch` also from `viewer_group`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Socket path (the systemd unit's RuntimeDirectory makes /run/eha).
+    pub socket: String,
+    /// Group name, or a numeric gid as text.
+    pub operator_group: String,
+    pub viewer_group: String,
+    /// Longest request line accepted [bytes].
+    pub max_request_bytes: usize,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            socket: "/run/eha/ehad.sock".into(),
+            operator_group: "eha-operator".into(),
+            viewer_group: "eha-viewer".into(),
+            max_request_bytes: 4096,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingConfig {
+    /// Directory for recordings without an explicit path.
+    pub dir: String,
+    /// Also write an MCAP file next to the CSV (PlotJuggler, Foxglove).
+    pub mcap: bool,
+    /// Records the loop-to-writer ring holds (at 1 kHz, 8192 is 8 s of slack for the writer).
+    pub ring_capacity: usize,
+}
+
+impl Default for RecordingConfig {
+    fn default() -> Self {
+        Self {
+            dir: "/var/lib/eha/recordings".into(),
+            mcap: true,
+            ring_capacity: 8192,
+        }
+    }
 }
 
 impl Config {

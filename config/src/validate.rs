@@ -437,6 +437,44 @@ impl Config {
         if r.out_dir.is_empty() {
             return Err(bad("run.out_dir", "\"\"", "a directory path"));
         }
+        let c = &self.control;
+        if c.socket.is_empty() || c.socket.len() > 107 {
+            return Err(bad(
+                "control.socket",
+                format!("{:?}", c.socket),
+                "a socket path of 1 to 107 bytes",
+            ));
+        }
+        for (field, group) in [
+            ("control.operator_group", &c.operator_group),
+            ("control.viewer_group", &c.viewer_group),
+        ] {
+            if group.is_empty() || group.contains(char::is_whitespace) {
+                return Err(bad(
+                    field,
+                    format!("{group:?}"),
+                    "a group name or numeric gid",
+                ));
+            }
+        }
+        if !(64..=1 << 20).contains(&c.max_request_bytes) {
+            return Err(bad(
+                "control.max_request_bytes",
+                c.max_request_bytes,
+                "64 to 1048576 bytes",
+            ));
+        }
+        let rec = &self.recording;
+        if rec.dir.is_empty() {
+            return Err(bad("recording.dir", "\"\"", "a directory path"));
+        }
+        if !(16..=1 << 24).contains(&rec.ring_capacity) {
+            return Err(bad(
+                "recording.ring_capacity",
+                rec.ring_capacity,
+                "16 to 16777216 records",
+            ));
+        }
         Ok(())
     }
 }

@@ -1,0 +1,1 @@
+//! (being written: the tokio Unix-socket control plane)

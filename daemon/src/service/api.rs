@@ -1,0 +1,200 @@
+//! What the running service offers its control plane: the operator's requests and the views
+//! of the rig they get back. The service core implements [`ServiceApi`]; the Unix-socket
+//! server (and tests) call it. Every type here is also the JSON of the control protocol
+//! (serde), so changing a field changes the protocol: bump `PROTOCOL_VERSION`.
+//!
+//! Nothing here runs in the loop thread. Implementations forward requests to the loop through
+//! lock-free mailboxes and read its state from a lock-free status board; they never make the
+//! loop wait.
+
+use std::path::{Path, PathBuf};
+
+use eha_config::ReferenceConfig;
+use serde::{Deserialize, Serialize};
+
+/// Version of the control protocol (the JSON of these types).
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// The lifecycle of the rig (ros2_control-style): only `Armed` applies the controller's output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Lifecycle {
+    /// Configuration loaded, I/O not open yet.
+    Unconfigured,
+    /// I/O open, rig held at zero pump speed.
+    Inactive,
+    /// Controller output applied.
+    Armed,
+    /// A trip happened: zero pump speed until `reset`.
+    Fault,
+}
+
+/// Why the supervisor took the rig to the safe state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum TripReason {
+    EStop,
+    FollowingError,
+    SoftLimit,
+    SensorStale,
+    SensorNotFinite,
+    PositionJump,
+    CommandSaturation,
+    SlewRate,
+    BackendError,
+    OverrunBurst,
+    LoopPanic,
+}
+
+/// A trip as recorded by the supervisor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trip {
+    pub reason: TripReason,
+    /// Loop tick at which the condition was detected.
+    pub tick: u64,
+    /// Tick at which the safe command (0 V) was first written.
+    pub safe_at_tick: u64,
+    /// Measured values that caused it, human readable (e.g. "following error 3.2 mm > limit 2.0 mm").
+    pub detail: String,
+}
+
+/// One controller of the bank.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerInfo {
+    pub name: String,
+    /// Built and ready to switch to.
+    pub ready: bool,
+    pub active: bool,
+    /// Where its gains came from: "config" or the gains file path.
+    pub gains: String,
+}
+
+/// What the loop actually got from the OS (the real-time properties granted).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scheduling {
+    /// e.g. "SCHED_FIFO 80" or "SCHED_OTHER (SCHED_FIFO refused: EPERM ...)".
+    pub policy: String,
+    pub cpu: Option<usize>,
+    pub memory_locked: bool,
+}
+
+/// An active recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingStatus {
+    pub path: PathBuf,
+    pub records: u64,
+    pub dropped: u64,
+}
+
+/// A finished recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingSummary {
+    /// The CSV file (and the MCAP file next to it, when written).
+    pub path: PathBuf,
+    pub mcap: Option<PathBuf>,
+    pub records: u64,
+    /// Records the loop could not hand to the writer (ring full): counted, never silent.
+    pub dropped: u64,
+    /// Loop ticks of the first and last record.
+    pub first_tick: u64,
+    pub last_tick: u64,
+}
+
+/// A snapshot of the rig, as `ehactl status` shows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub protocol: u32,
+    pub lifecycle: Lifecycle,
+    pub estop_latched: bool,
+    /// The trip that put the rig in `Fault` (the last one, kept after `reset` as `last_trip`).
+    pub trip: Option<Trip>,
+    pub last_trip: Option<Trip>,
+    /// Loop ticks so far and the loop's time [s].
+    pub tick: u64,
+    pub t: f64,
+    /// Heartbeat: ticks completed (the watchdog is petted only while it advances).
+    pub heartbeat: u64,
+    pub position: f64,
+    pub reference: f64,
+    pub command_volts: f64,
+    pub controller: String,
+    /// The active reference, human readable ("D.4 x0.2", "held at 0.0123 m", ...).
+    pub reference_kind: String,
+    pub scheduling: Scheduling,
+    pub recording: Option<RecordingStatus>,
+}
+
+/// Loop statistics, as `ehactl stats` shows them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub ticks: u64,
+    pub overruns: u64,
+    pub missed_periods: u64,
+    pub max_overrun_ns: u64,
+    pub stale_samples: u64,
+    pub dropped_records: u64,
+    /// Lateness histogram: `lateness_bounds_us[i]` is the upper edge of bucket i (the last
+    /// bucket is everything above the last edge), counts in `lateness_counts`.
+    pub lateness_bounds_us: Vec<f64>,
+    pub lateness_counts: Vec<u64>,
+    /// Per-tick compute p50/p99/max over a recent window [ns].
+    pub compute_ns: [f64; 3],
+    pub trips: u64,
+    pub switches: u64,
+}
+
+/// Why a request was refused. The control plane sends the text to the client.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Refusal {
+    /// The client may not do this (e.g. not in the operator group).
+    #[error("not permitted: {0}")]
+    NotPermitted(String),
+    /// Not in this state (e.g. `arm` while in fault, `reset` while the e-stop cause persists).
+    #[error("refused in state {state}: {reason}")]
+    WrongState { state: String, reason: String },
+    /// A parameter is bad: names the field, the value and what is accepted.
+    #[error("`{field}` = {value}: expected {expected}")]
+    BadRequest {
+        field: String,
+        value: String,
+        expected: String,
+    },
+    /// The request is valid but failed (e.g. a file could not be written).
+    #[error("failed: {0}")]
+    Failed(String),
+    /// The loop is not running any more.
+    #[error("the control loop has stopped")]
+    LoopGone,
+}
+
+/// The service as the control plane sees it. All methods return promptly (no waiting on the
+/// loop beyond a bounded reply wait of a few periods where the loop must acknowledge).
+pub trait ServiceApi: Send + Sync + 'static {
+    fn status(&self) -> Status;
+    fn stats(&self) -> Stats;
+    /// Inactive -> Armed; refused in Fault, with the e-stop latched, or before I/O is open.
+    fn arm(&self) -> Result<(), Refusal>;
+    /// Armed -> Inactive (zero pump speed).
+    fn disarm(&self) -> Result<(), Refusal>;
+    /// Latches the e-stop: Fault(EStop) within the same or the next period.
+    fn estop(&self) -> Result<(), Refusal>;
+    /// Fault -> Inactive and unlatches the e-stop, refused while a trip condition persists.
+    fn reset(&self) -> Result<(), Refusal>;
+    fn controllers(&self) -> Vec<ControllerInfo>;
+    /// Bumpless switch at the next tick boundary; with `gains`, builds the controller from
+    /// that file first (refused if the file is for another plant).
+    fn set_controller(&self, name: &str, gains: Option<&Path>) -> Result<(), Refusal>;
+    /// A new reference, starting at the next tick from the current position (its time origin
+    /// is the switch tick).
+    fn set_reference(&self, reference: ReferenceConfig) -> Result<(), Refusal>;
+    /// Hold the current reference value.
+    fn stop_reference(&self) -> Result<(), Refusal>;
+    /// Re-reads the gains files the bank was built from and switches bumplessly.
+    fn reload_gains(&self) -> Result<(), Refusal>;
+    fn record_start(&self, path: Option<&Path>) -> Result<PathBuf, Refusal>;
+    fn record_stop(&self) -> Result<RecordingSummary, Refusal>;
+    /// Safe state, stop the loop, flush recordings, exit.
+    fn shutdown(&self);
+}
