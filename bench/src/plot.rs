@@ -30,7 +30,7 @@ impl Line {
 }
 
 /// Distinct colours for up to eight controllers, then repeated.
-const PALETTE: [RGBColor; 8] = [
+const PALETTE: [RGBColor; 12] = [
     RGBColor(0x1f, 0x77, 0xb4),
     RGBColor(0xd6, 0x27, 0x28),
     RGBColor(0x2c, 0xa0, 0x2c),
@@ -39,6 +39,10 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(0x8c, 0x56, 0x4b),
     RGBColor(0xe3, 0x77, 0xc2),
     RGBColor(0x17, 0xbe, 0xcf),
+    RGBColor(0xbc, 0xbd, 0x22),
+    RGBColor(0x7f, 0x7f, 0x7f),
+    RGBColor(0x00, 0x00, 0x80),
+    RGBColor(0x80, 0x00, 0x40),
 ];
 
 /// The colour of the i-th controller, the same in every figure.
