@@ -27,6 +27,9 @@ pub struct Config {
     /// Recordings made by `ehactl record start` in service mode.
     #[serde(default)]
     pub recording: RecordingConfig,
+    /// The safety supervisor's limits (every run, demo and service).
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
 }
 
 /// PLANT.md 1.1 and the truth-model options of 1.2.
@@ -293,6 +296,14 @@ pub enum ReferenceConfig {
         #[serde(default)]
         settle_s: f64,
     },
+    /// A linear chirp r = A (1 - cos phi(t)): the frequency sweeps from `f0_hz` to `f1_hz` in
+    /// `duration` seconds, then runs on at `f1_hz` to the next whole turn and rests at 0.
+    Chirp {
+        amplitude: f64,
+        f0_hz: f64,
+        f1_hz: f64,
+        duration: f64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -392,6 +403,63 @@ impl Default for RecordingConfig {
             dir: "/var/lib/eha/recordings".into(),
             mcap: true,
             ring_capacity: 8192,
+        }
+    }
+}
+
+/// Most overruns a burst may count (the supervisor keeps their ticks in a fixed array).
+pub const MAX_OVERRUN_BURST: u32 = 64;
+
+/// The safety supervisor's limits. Every key may be omitted (the default is the shipped value,
+/// see `shipped/sim.toml` for the reasons).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Soft position limits [m] (mid-stroke is 0), inside the stroke: the measured position
+    /// and the reference must stay in [soft_min, soft_max].
+    pub soft_min: f64,
+    pub soft_max: f64,
+    /// Following error limit |r - y| <= min_ferror + ferror_per_speed |dr| (LinuxCNC's
+    /// MIN_FERROR and the slope of its FERROR ramp): [m] and [s] (m per m/s).
+    pub min_ferror: f64,
+    pub ferror_per_speed: f64,
+    /// Periods in a row without a new sample (same sequence number) before the sensor is stale.
+    pub stale_periods: u32,
+    /// Periods in a row with a new sample but the same reading while the pump was commanded at
+    /// least `frozen_min_volts` before the reading counts as frozen (also "stale").
+    pub frozen_periods: u32,
+    pub frozen_min_volts: f64,
+    /// A position step between two samples larger than this factor times what the pump's
+    /// maximum speed allows in the periods between them is a sensor fault.
+    pub jump_speed_factor: f64,
+    /// Trip when the command has been clamped at +/- max_volts for longer than this [s].
+    pub saturation_trip_s: f64,
+    /// Slew-rate limit of the command [V per period] (a limiter).
+    pub slew_v_per_period: f64,
+    /// Trip when the slew limiter has been active for longer than this [s]; omitted: never.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slew_trip_s: Option<f64>,
+    /// Trip on `overrun_burst` overruns within `overrun_window` periods (real-time mode).
+    pub overrun_burst: u32,
+    pub overrun_window: u32,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            soft_min: -0.055,
+            soft_max: 0.055,
+            min_ferror: 0.012,
+            ferror_per_speed: 0.1,
+            stale_periods: 20,
+            frozen_periods: 25,
+            frozen_min_volts: 1.0,
+            jump_speed_factor: 3.0,
+            saturation_trip_s: 0.5,
+            slew_v_per_period: 20.0,
+            slew_trip_s: None,
+            overrun_burst: 50,
+            overrun_window: 500,
         }
     }
 }

@@ -175,7 +175,88 @@ impl Config {
         self.validate_io()?;
         self.validate_loop_and_control()?;
         self.validate_reference()?;
+        self.validate_supervisor()?;
         self.validate_backend_and_run()
+    }
+
+    fn validate_supervisor(&self) -> Result<(), Violation> {
+        let s = &self.supervisor;
+        let half = self.plant.stroke / 2.0;
+        if !(s.soft_min.is_finite() && s.soft_min > -half && s.soft_min < 0.0) {
+            return Err(bad(
+                "supervisor.soft_min",
+                s.soft_min,
+                format!("a position in (-{half}, 0) m: inside the stroke, below mid-stroke"),
+            ));
+        }
+        if !(s.soft_max.is_finite() && s.soft_max < half && s.soft_max > 0.0) {
+            return Err(bad(
+                "supervisor.soft_max",
+                s.soft_max,
+                format!("a position in (0, {half}) m: inside the stroke, above mid-stroke"),
+            ));
+        }
+        if !(self.plant.x0 > s.soft_min && self.plant.x0 < s.soft_max) {
+            return Err(bad(
+                "plant.x0",
+                self.plant.x0,
+                format!(
+                    "a start inside the soft limits [{}, {}] m",
+                    s.soft_min, s.soft_max
+                ),
+            ));
+        }
+        positive("supervisor.min_ferror", s.min_ferror)?;
+        non_negative("supervisor.ferror_per_speed", s.ferror_per_speed)?;
+        for (field, v) in [
+            ("supervisor.stale_periods", s.stale_periods),
+            ("supervisor.frozen_periods", s.frozen_periods),
+        ] {
+            if !(1..=100_000).contains(&v) {
+                return Err(bad(field, v, "1 to 100000 periods"));
+            }
+        }
+        let max_volts = self.actuator.max_volts;
+        if !(s.frozen_min_volts.is_finite()
+            && s.frozen_min_volts > 0.0
+            && s.frozen_min_volts <= max_volts)
+        {
+            return Err(bad(
+                "supervisor.frozen_min_volts",
+                s.frozen_min_volts,
+                format!("a command in (0, {max_volts}] V (actuator.max_volts)"),
+            ));
+        }
+        if !(s.jump_speed_factor.is_finite() && s.jump_speed_factor >= 1.0) {
+            return Err(bad(
+                "supervisor.jump_speed_factor",
+                s.jump_speed_factor,
+                "a factor >= 1 (below 1 the pump's own top speed would trip it)",
+            ));
+        }
+        positive("supervisor.saturation_trip_s", s.saturation_trip_s)?;
+        positive("supervisor.slew_v_per_period", s.slew_v_per_period)?;
+        if let Some(t) = s.slew_trip_s {
+            positive("supervisor.slew_trip_s", t)?;
+        }
+        if !(1..=crate::MAX_OVERRUN_BURST).contains(&s.overrun_burst) {
+            return Err(bad(
+                "supervisor.overrun_burst",
+                s.overrun_burst,
+                format!("1 to {} overruns", crate::MAX_OVERRUN_BURST),
+            ));
+        }
+        if !(s.overrun_burst..=1_000_000).contains(&s.overrun_window) {
+            return Err(bad(
+                "supervisor.overrun_window",
+                s.overrun_window,
+                format!(
+                    "{} (supervisor.overrun_burst) to 1000000 periods",
+                    s.overrun_burst
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_plant(&self) -> Result<(), Violation> {
@@ -407,6 +488,44 @@ impl Config {
                 }
                 non_negative("reference.settle_s", *settle_s)?;
             }
+            ReferenceConfig::Chirp {
+                amplitude,
+                f0_hz,
+                f1_hz,
+                duration,
+            } => {
+                // r = A (1 - cos) spans [0, 2A].
+                if !(amplitude.is_finite() && *amplitude > 0.0 && 2.0 * amplitude < half) {
+                    return Err(bad(
+                        "reference.amplitude",
+                        amplitude,
+                        format!("a number > 0 with 2 * amplitude inside the half stroke {half} m"),
+                    ));
+                }
+                // Below Nyquist: a sweep past it aliases.
+                let nyquist = 0.5 * self.control_loop.rate_hz;
+                if !(f0_hz.is_finite() && *f0_hz >= 0.0 && *f0_hz < nyquist) {
+                    return Err(bad(
+                        "reference.f0_hz",
+                        f0_hz,
+                        format!("a frequency in [0, {nyquist}) Hz (below Nyquist)"),
+                    ));
+                }
+                if !(f1_hz.is_finite() && *f1_hz > 0.0 && *f1_hz < nyquist) {
+                    return Err(bad(
+                        "reference.f1_hz",
+                        f1_hz,
+                        format!("a frequency in (0, {nyquist}) Hz (below Nyquist)"),
+                    ));
+                }
+                if !(duration.is_finite() && *duration > 0.0 && *duration <= 86_400.0) {
+                    return Err(bad(
+                        "reference.duration",
+                        duration,
+                        "a sweep time in (0, 86400] s",
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -484,5 +603,109 @@ fn plant_field(field: &str) -> String {
     match field {
         "max_volts" => "actuator.max_volts".to_string(),
         other => format!("plant.{other}"),
+    }
+}
+
+#[cfg(test)]
+mod supervisor_and_chirp_tests {
+    use crate::{Config, ReferenceConfig, SupervisorConfig};
+
+    fn field_of(c: &Config) -> String {
+        c.check("t").unwrap_err().field().unwrap().to_string()
+    }
+
+    #[test]
+    fn the_shipped_supervisor_section_is_the_default_and_may_be_omitted() {
+        let shipped = Config::embedded_default();
+        assert_eq!(shipped.supervisor, SupervisorConfig::default());
+        let text = crate::EMBEDDED_SIM;
+        let cut = text.find("[supervisor]").unwrap();
+        let without = Config::from_toml_str(&text[..cut], "t").unwrap();
+        assert_eq!(without.supervisor, SupervisorConfig::default());
+        // A partial section keeps the other defaults.
+        let partial = format!("{}[supervisor]\nmin_ferror = 0.02\n", &text[..cut]);
+        let c = Config::from_toml_str(&partial, "t").unwrap();
+        assert_eq!(c.supervisor.min_ferror, 0.02);
+        assert_eq!(c.supervisor.soft_max, SupervisorConfig::default().soft_max);
+        let typo = format!("{}[supervisor]\nmin_feror = 0.02\n", &text[..cut]);
+        let e = Config::from_toml_str(&typo, "t").unwrap_err().to_string();
+        assert!(e.contains("min_feror"), "{e}");
+    }
+
+    #[test]
+    fn bad_supervisor_values_name_their_field() {
+        let base = Config::embedded_default();
+        type Spoil = fn(&mut SupervisorConfig);
+        let cases: [(&str, Spoil); 11] = [
+            ("supervisor.soft_max", |s| s.soft_max = 0.06),
+            ("supervisor.soft_min", |s| s.soft_min = 0.01),
+            ("supervisor.min_ferror", |s| s.min_ferror = 0.0),
+            ("supervisor.ferror_per_speed", |s| s.ferror_per_speed = -1.0),
+            ("supervisor.stale_periods", |s| s.stale_periods = 0),
+            ("supervisor.frozen_min_volts", |s| s.frozen_min_volts = 11.0),
+            ("supervisor.jump_speed_factor", |s| {
+                s.jump_speed_factor = 0.9
+            }),
+            ("supervisor.saturation_trip_s", |s| {
+                s.saturation_trip_s = f64::NAN
+            }),
+            ("supervisor.slew_trip_s", |s| s.slew_trip_s = Some(0.0)),
+            ("supervisor.overrun_burst", |s| s.overrun_burst = 65),
+            ("supervisor.overrun_window", |s| s.overrun_window = 5),
+        ];
+        for (field, spoil) in cases {
+            let mut c = base.clone();
+            spoil(&mut c.supervisor);
+            assert_eq!(field_of(&c), field);
+        }
+        // The start must be inside the soft limits.
+        let mut c = base.clone();
+        c.plant.x0 = 0.057;
+        assert_eq!(field_of(&c), "plant.x0");
+    }
+
+    #[test]
+    fn a_chirp_reference_is_checked_against_the_stroke_and_nyquist() {
+        let text = crate::EMBEDDED_SIM.replace(
+            "kind = \"d4\"                      # d4 | quasi_step | sine | csv | stepped_sine | chirp\nscale = 0.2",
+            "kind = \"chirp\"\namplitude = 0.002\nf0_hz = 0.5\nf1_hz = 20.0\nduration = 4.0",
+        );
+        let c = Config::from_toml_str(&text, "t").unwrap();
+        assert_eq!(
+            c.reference,
+            ReferenceConfig::Chirp {
+                amplitude: 0.002,
+                f0_hz: 0.5,
+                f1_hz: 20.0,
+                duration: 4.0
+            }
+        );
+        let chirp = |amplitude, f0_hz, f1_hz, duration| {
+            let mut c = c.clone();
+            c.reference = ReferenceConfig::Chirp {
+                amplitude,
+                f0_hz,
+                f1_hz,
+                duration,
+            };
+            c
+        };
+        assert!(chirp(0.002, 0.0, 20.0, 4.0).check("t").is_ok());
+        assert_eq!(
+            field_of(&chirp(0.031, 0.5, 20.0, 4.0)),
+            "reference.amplitude"
+        );
+        assert_eq!(field_of(&chirp(0.002, -0.5, 20.0, 4.0)), "reference.f0_hz");
+        assert_eq!(field_of(&chirp(0.002, 0.5, 500.0, 4.0)), "reference.f1_hz");
+        assert_eq!(field_of(&chirp(0.002, 0.5, 0.0, 4.0)), "reference.f1_hz");
+        assert_eq!(
+            field_of(&chirp(0.002, 0.5, 20.0, 0.0)),
+            "reference.duration"
+        );
+        let e = chirp(0.002, 0.5, 600.0, 4.0)
+            .check("t")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("600") && e.contains("Nyquist"), "{e}");
     }
 }

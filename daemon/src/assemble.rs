@@ -121,7 +121,13 @@ pub fn estimator(config: &Config) -> Result<Ekf, AssembleError> {
 
 /// The configured reference signal. CSV files are read here, never in the loop.
 pub fn reference(config: &Config) -> Result<Reference, AssembleError> {
-    let r = match &config.reference {
+    reference_from(&config.reference)
+}
+
+/// A reference signal from its configuration (checked against the rest of the configuration
+/// by `Config::check`). CSV files are read here, never in the loop.
+pub fn reference_from(reference: &ReferenceConfig) -> Result<Reference, AssembleError> {
+    let r = match reference {
         ReferenceConfig::D4 { scale } => Reference::D4 { scale: *scale },
         ReferenceConfig::Sine { amplitude, freq_hz } => Reference::Sine {
             amplitude: *amplitude,
@@ -162,6 +168,15 @@ pub fn reference(config: &Config) -> Result<Reference, AssembleError> {
             )
             .map_err(|e| AssembleError::Reference(e.to_string()))?,
         ),
+        ReferenceConfig::Chirp {
+            amplitude,
+            f0_hz,
+            f1_hz,
+            duration,
+        } => Reference::Chirp(
+            eha_control::reference::Chirp::new(*amplitude, *f0_hz, *f1_hz, *duration)
+                .map_err(|e| AssembleError::Reference(e.to_string()))?,
+        ),
     };
     r.validate()
         .map_err(|e| AssembleError::Reference(e.to_string()))?;
@@ -169,20 +184,29 @@ pub fn reference(config: &Config) -> Result<Reference, AssembleError> {
 }
 
 /// Everything the loop runs: the bank of every controller the configuration can build, with
-/// the configured one active; no switch schedule and no request port (the caller adds them).
+/// the configured one active, and the configured reference from tick 0; no switch schedule,
+/// no request ports and no status board (the caller adds them).
 pub fn parts(config: &Config) -> Result<LoopParts, AssembleError> {
     Ok(LoopParts {
         bank: crate::control_loop::ControllerBank::from_config(config)?,
         ekf: estimator(config)?,
-        reference: reference(config)?,
+        reference: Some(reference(config)?),
         schedule: Vec::new(),
         port: None,
+        commands: None,
+        board: None,
+        heartbeat: None,
     })
 }
 
 /// A short human name of the configured reference, for reports.
 pub fn reference_label(config: &Config) -> String {
-    match &config.reference {
+    label_of(&config.reference)
+}
+
+/// A short human name of a reference, for reports and the service's status.
+pub fn label_of(reference: &ReferenceConfig) -> String {
+    match reference {
         ReferenceConfig::D4 { scale } => format!("D.4 x{scale} ({:.3} m)", 0.1 * scale),
         ReferenceConfig::QuasiStep { steps, ramp } => {
             format!("quasi-step train ({} steps, {ramp} s ramps)", steps.len())
@@ -206,5 +230,43 @@ pub fn reference_label(config: &Config) -> String {
                 freqs_rad_s.len()
             )
         }
+        ReferenceConfig::Chirp {
+            amplitude,
+            f0_hz,
+            f1_hz,
+            duration,
+        } => format!("chirp {amplitude} m (1 - cos), {f0_hz} -> {f1_hz} Hz in {duration} s"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chirp_configuration_builds_its_reference_and_label() {
+        let cfg = ReferenceConfig::Chirp {
+            amplitude: 0.002,
+            f0_hz: 0.5,
+            f1_hz: 20.0,
+            duration: 4.0,
+        };
+        let built = reference_from(&cfg).unwrap();
+        let direct = eha_control::reference::Chirp::new(0.002, 0.5, 20.0, 4.0).unwrap();
+        assert_eq!(built, Reference::Chirp(direct));
+        assert_eq!(built.at(1.3), direct.at(1.3));
+        assert_eq!(
+            label_of(&cfg),
+            "chirp 0.002 m (1 - cos), 0.5 -> 20 Hz in 4 s"
+        );
+        // Refused by the maths as well (the configuration's checks come first in practice).
+        let bad = ReferenceConfig::Chirp {
+            amplitude: 0.002,
+            f0_hz: 0.5,
+            f1_hz: 20.0,
+            duration: -1.0,
+        };
+        let e = reference_from(&bad).unwrap_err().to_string();
+        assert!(e.contains("duration"), "{e}");
     }
 }

@@ -7,8 +7,16 @@
 //! Controllers are switched at a tick boundary (see [`bank`], [`switching`], [`schedule`]):
 //! the incoming one is reset, initialised bumplessly from this tick's input and the command
 //! applied last, and stepped in the same tick.
+//!
+//! Every period goes through the [supervisor](crate::supervisor): only an armed loop applies
+//! the controller's output, and a trip makes the period's write (or, for a condition found
+//! after it, the next one) 0 V. Operator requests arrive through [`mailbox`] and are answered
+//! on the [`board`], which the loop updates every period; the loop never waits for either.
 
 pub mod bank;
+pub mod board;
+pub mod mailbox;
+mod period;
 pub mod schedule;
 #[cfg(test)]
 mod switch_tests;
@@ -16,33 +24,68 @@ pub mod switching;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64};
 
-use eha_config::OverrunPolicy;
-use eha_control::controller::ControlInput;
+use eha_config::{Config, OverrunPolicy};
 use eha_control::estimator::Ekf;
 use eha_control::reference::Reference;
-use eha_hal::{Error as _, ErrorKind, Rig};
+use eha_hal::{ErrorKind, Rig};
 
 use crate::rt::{self, RtReport};
+use crate::supervisor::{Limits, Supervisor};
 use crate::telemetry::TickRecord;
 pub use bank::{ControllerBank, ControllerId};
+pub use board::{Ack, AckResult, LoopStatus, StatusBoard};
+pub use mailbox::{Command, CommandHandle, CommandPort, ReferenceSlot, Request, SendError};
 pub use schedule::{ScheduledSwitch, SwitchAt};
-use switching::SwitchRequest;
 pub use switching::{SwitchError, SwitchHandle, SwitchPort};
 
-/// Timing and limits of the loop.
+/// Timing, limits and mode of the loop.
 #[derive(Debug, Clone)]
 pub struct LoopSettings {
     pub period_ns: u64,
-    /// Number of periods to run.
+    /// Number of periods to run (`u64::MAX`: until stopped).
     pub periods: u64,
     /// Lockstep: no sleeping; each HAL read waits for the simulator to advance.
     pub lockstep: bool,
-    pub max_volts: f64,
     pub overrun_policy: OverrunPolicy,
     pub priority: i32,
     pub cpu: Option<usize>,
+    /// The supervisor's limits (the command saturation `max_volts` among them).
+    pub supervisor: Limits,
+    /// Arm at tick 0 (a run of `ehad`: the operator asked for the run by starting it).
+    pub auto_arm: bool,
+    /// End the run at the first trip, after the safe command went out (a run of `ehad`); the
+    /// service instead stays in `Fault` until reset.
+    pub stop_on_trip: bool,
+}
+
+impl LoopSettings {
+    /// A run of `ehad`: `periods` periods at the configured rate and limits, armed at tick 0,
+    /// ending at the first trip.
+    pub fn for_run(config: &Config, periods: u64) -> Self {
+        LoopSettings {
+            period_ns: (1e9 / config.control_loop.rate_hz).round() as u64,
+            periods,
+            lockstep: config.backend.sim.mode == eha_config::SimMode::Lockstep,
+            overrun_policy: config.control_loop.overrun_policy,
+            priority: config.control_loop.priority,
+            cpu: config.control_loop.cpu,
+            supervisor: Limits::from_config(config),
+            auto_arm: true,
+            stop_on_trip: true,
+        }
+    }
+
+    /// The service: runs until stopped, starts inactive, stays up through trips.
+    pub fn for_service(config: &Config) -> Self {
+        LoopSettings {
+            periods: u64::MAX,
+            auto_arm: false,
+            stop_on_trip: false,
+            ..Self::for_run(config, u64::MAX)
+        }
+    }
 }
 
 /// What the loop runs: built outside the loop thread, moved in.
@@ -51,11 +94,19 @@ pub struct LoopParts {
     /// Every controller the loop may switch to; its active entry runs.
     pub bank: ControllerBank,
     pub ekf: Ekf,
-    pub reference: Reference,
+    /// The reference run from tick 0 (a run of `ehad`); `None`: hold the position until a
+    /// reference is set (the service).
+    pub reference: Option<Reference>,
     /// Switches at fixed ticks, sorted by tick (see [`schedule::resolve`]).
     pub schedule: Vec<ScheduledSwitch>,
     /// Switch requests from another thread (see [`switching::channel`]).
     pub port: Option<SwitchPort>,
+    /// Operator requests from another thread (see [`mailbox::channel`]).
+    pub commands: Option<CommandPort>,
+    /// Where the loop publishes its status every period.
+    pub board: Option<Arc<StatusBoard>>,
+    /// Incremented at the end of every period.
+    pub heartbeat: Option<Arc<AtomicU64>>,
 }
 
 impl LoopParts {
@@ -63,6 +114,13 @@ impl LoopParts {
     pub fn switch_channel(&mut self, capacity: usize) -> SwitchHandle {
         let (handle, port) = switching::channel(&self.bank, capacity);
         self.port = Some(port);
+        handle
+    }
+
+    /// The operator's request ends for these parts.
+    pub fn command_channel(&mut self, capacity: usize) -> CommandHandle {
+        let (handle, port) = mailbox::channel(capacity);
+        self.commands = Some(port);
         handle
     }
 }
@@ -99,6 +157,9 @@ pub enum LoopFault {
     },
     /// The loop body panicked; the rig was put in the safe state.
     Panicked { at_tick: u64 },
+    /// The supervisor tripped (a run of `ehad` ends there); the trip is in
+    /// `LoopOutcome::supervisor`.
+    Tripped { at_tick: u64 },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,6 +185,9 @@ impl std::fmt::Display for LoopFault {
             LoopFault::Panicked { at_tick } => {
                 write!(f, "the control loop panicked at period {at_tick}")
             }
+            LoopFault::Tripped { at_tick } => {
+                write!(f, "the supervisor tripped at period {at_tick}")
+            }
         }
     }
 }
@@ -134,12 +198,14 @@ pub struct LoopOutcome<R> {
     pub rig: R,
     pub stats: LoopStats,
     pub rt: RtReport,
-    /// The first HAL error's text, formatted after the loop stopped.
+    /// Why the run ended early, with its text (formatted after the loop stopped).
     pub fault: Option<(LoopFault, String)>,
     /// Error of the final safe-state write, if it failed.
     pub safe_state_error: Option<String>,
     /// The EKF's innovation statistics over the run.
     pub innovation: eha_control::estimator::InnovationStats,
+    /// The supervisor as the loop left it (trips, state).
+    pub supervisor: Supervisor,
 }
 
 /// Runs the loop on a new thread and waits for it.
@@ -161,263 +227,66 @@ pub fn run<R: Rig + 'static>(
 /// Runs the loop on the calling thread (which gets the real-time settings): for callers that
 /// manage the thread themselves, and for the allocation test.
 pub fn run_on_current_thread<R: Rig>(
+    rig: R,
+    parts: LoopParts,
+    settings: LoopSettings,
+    producer: rtrb::Producer<TickRecord>,
+    stop: &AtomicBool,
+) -> LoopOutcome<R> {
+    run_with(rig, parts, settings, producer, stop, |_| {})
+}
+
+/// As [`run_on_current_thread`]; `on_ready` runs with the thread's real-time report once the
+/// thread is prepared, before the first period.
+pub fn run_with<R: Rig>(
     mut rig: R,
     mut parts: LoopParts,
     settings: LoopSettings,
     mut producer: rtrb::Producer<TickRecord>,
     stop: &AtomicBool,
+    on_ready: impl FnOnce(&RtReport),
 ) -> LoopOutcome<R> {
     let mut report = RtReport::default();
     let priority = (!settings.lockstep).then_some(settings.priority);
     rt::prepare_thread(priority, settings.cpu, &mut report);
-    let mut stats = LoopStats::default();
-    let mut first_error: Option<(LoopFault, String)> = None;
+    on_ready(&report);
+    let mut state = period::LoopState::new(&settings, &mut parts);
 
     let result = catch_unwind(AssertUnwindSafe(|| {
-        run_periods(
+        period::run_periods(
             &mut rig,
             &mut parts,
             &settings,
             &mut producer,
             stop,
-            &mut stats,
-            &mut first_error,
+            &mut state,
         )
     }));
-    let fault = match result {
-        Ok(()) => first_error,
-        Err(_) => Some((
-            LoopFault::Panicked {
-                at_tick: stats.ticks,
-            },
-            format!(
-                "{}",
-                LoopFault::Panicked {
-                    at_tick: stats.ticks
-                }
-            ),
-        )),
-    };
     // Safe state before anything else, whatever happened above.
-    let safe_state_error = rig.write_safe().err().map(|e| e.to_string());
+    let safe_state_error = match rig.write_safe() {
+        Ok(()) => {
+            state.supervisor.on_safe_state(state.k);
+            None
+        }
+        Err(e) => Some(e.to_string()),
+    };
+    let fault = match result {
+        Ok(()) => state.first_error.take(),
+        Err(_) => {
+            state.supervisor.on_panic(state.k);
+            let fault = LoopFault::Panicked { at_tick: state.k };
+            Some((fault, fault.to_string()))
+        }
+    };
+    state.publish_final(&parts);
     LoopOutcome {
         rig,
-        stats,
+        stats: state.stats,
         rt: report,
         fault,
         safe_state_error,
         innovation: parts.ekf.innovation_stats(),
-    }
-}
-
-/// The periods themselves. `first_error` is filled (allocating) only on the way out.
-fn run_periods<R: Rig>(
-    rig: &mut R,
-    parts: &mut LoopParts,
-    s: &LoopSettings,
-    producer: &mut rtrb::Producer<TickRecord>,
-    stop: &AtomicBool,
-    stats: &mut LoopStats,
-    first_error: &mut Option<(LoopFault, String)>,
-) {
-    let ts = s.period_ns as f64 * 1e-9;
-    let t0 = rt::now_ns();
-    let mut k: u64 = 0;
-    let mut u_prev = 0.0;
-    let mut last_seq = u64::MAX;
-    let mut next_scheduled = 0;
-    while k < s.periods && !stop.load(Ordering::Relaxed) {
-        let scheduled = t0 + k * s.period_ns;
-        if !s.lockstep {
-            rt::sleep_until_ns(scheduled);
-        }
-        let woke = rt::now_ns();
-        let sample = match rig.read() {
-            Ok(sample) => sample,
-            Err(e) => {
-                let fault = LoopFault::Hal {
-                    during: HalCall::Read,
-                    kind: e.kind(),
-                    at_tick: k,
-                };
-                *first_error = Some((fault, format!("{fault}: {e}")));
-                return;
-            }
-        };
-        if sample.seq == last_seq {
-            stats.stale_samples += 1;
-        }
-        last_seq = sample.seq;
-        let truth = rig.truth();
-
-        let c0 = rt::now_ns();
-        let t = k as f64 * ts;
-        let reference = parts.reference.at(t);
-        let reference_next = parts.reference.at(t + ts);
-        let estimate = parts.ekf.step(sample.position, u_prev);
-        let input = ControlInput {
-            t,
-            reference,
-            reference_next,
-            measured: sample.position,
-            estimate,
-            u_prev,
-        };
-        let switched = switch_due(k, parts, &mut next_scheduled, stats);
-        let controller = parts.bank.active_mut();
-        if switched {
-            // Bank entries come back with the state of their last stint: start afresh.
-            controller.reset();
-            controller.init_bumpless(&input, u_prev);
-        }
-        let u_raw = controller.step(&input);
-        // Limits: a non-finite command is a controller defect; the pump gets zero.
-        let u = if u_raw.is_finite() {
-            u_raw.clamp(-s.max_volts, s.max_volts)
-        } else {
-            0.0
-        };
-        let compute_ns = rt::now_ns() - c0;
-
-        if let Err(e) = rig.write(u) {
-            let fault = LoopFault::Hal {
-                during: HalCall::Write,
-                kind: e.kind(),
-                at_tick: k,
-            };
-            *first_error = Some((fault, format!("{fault}: {e}")));
-            return;
-        }
-
-        let (x_true, v_true, p1, p2) = match truth {
-            Some(tr) => (tr.x, tr.v, tr.p1, tr.p2),
-            None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
-        };
-        let x_for_error = if x_true.is_finite() {
-            x_true
-        } else {
-            sample.position
-        };
-        let record = TickRecord {
-            k,
-            t,
-            r: reference.r,
-            dr: reference.dr,
-            y: sample.position,
-            sample_seq: sample.seq,
-            x_hat: estimate.x,
-            v_hat: estimate.v,
-            a_hat: estimate.a,
-            x_true,
-            v_true,
-            p1,
-            p2,
-            u_raw,
-            u,
-            e: reference.r - x_for_error,
-            saturated: u_raw.abs() >= s.max_volts || !u_raw.is_finite(),
-            controller: parts.bank.active(),
-            switched,
-            lateness_ns: if s.lockstep {
-                0
-            } else {
-                woke.saturating_sub(scheduled)
-            },
-            compute_ns,
-        };
-        push_record(producer, record, s.lockstep, stats);
-
-        u_prev = u;
-        stats.ticks += 1;
-        k += 1;
-        if !s.lockstep {
-            account_overrun(t0, &mut k, s, stats);
-        }
-    }
-}
-
-/// At the start of tick k: makes the scheduled switch that is due, else takes one request from
-/// outside. True when another controller (or a new one) runs from this tick. Moves boxes
-/// only; a replaced controller goes back out through the port.
-#[inline]
-fn switch_due(k: u64, parts: &mut LoopParts, next: &mut usize, stats: &mut LoopStats) -> bool {
-    // `<=`: under the skip policy the due tick itself may have been skipped.
-    let changed = if let Some(sw) = parts.schedule.get(*next)
-        && sw.tick <= k
-    {
-        *next += 1;
-        parts.bank.activate(sw.to)
-    } else {
-        let Some(port) = parts.port.as_mut() else {
-            return false;
-        };
-        match port.take() {
-            None => return false,
-            Some(SwitchRequest::To(id)) => parts.bank.activate(id),
-            Some(SwitchRequest::Install { slot, controller }) => {
-                match parts.bank.install(slot, controller) {
-                    Ok(old) => {
-                        if let Some(old) = old {
-                            port.give_back(old);
-                        }
-                        true
-                    }
-                    Err(refused) => {
-                        port.give_back(refused);
-                        false
-                    }
-                }
-            }
-        }
-    };
-    if changed {
-        stats.switches += 1;
-    } else {
-        stats.ignored_switches += 1;
-    }
-    changed
-}
-
-/// Lockstep runs are not real-time: there the loop waits for the writer, so no record is
-/// lost. In real time a full ring drops the record and counts it.
-#[inline]
-fn push_record(
-    producer: &mut rtrb::Producer<TickRecord>,
-    mut record: TickRecord,
-    lockstep: bool,
-    stats: &mut LoopStats,
-) {
-    loop {
-        match producer.push(record) {
-            Ok(()) => return,
-            Err(rtrb::PushError::Full(back)) if lockstep && !producer.is_abandoned() => {
-                record = back;
-                std::thread::yield_now();
-            }
-            Err(_) => {
-                stats.dropped_records += 1;
-                return;
-            }
-        }
-    }
-}
-
-/// After period k-1's work: did it spill into period k?
-#[inline]
-fn account_overrun(t0: u64, k: &mut u64, s: &LoopSettings, stats: &mut LoopStats) {
-    let end = rt::now_ns();
-    let next_start = t0 + *k * s.period_ns;
-    if end <= next_start {
-        return;
-    }
-    stats.overruns += 1;
-    stats.max_overrun_ns = stats.max_overrun_ns.max(end - next_start);
-    if s.overrun_policy == OverrunPolicy::Skip {
-        // Resume at the first period boundary still ahead of us.
-        // Never past the end of the run, so that ticks + missed periods = periods.
-        let resume = (end - t0).div_ceil(s.period_ns).min(s.periods);
-        stats.missed_periods += resume - *k;
-        *k = resume;
+        supervisor: state.supervisor,
     }
 }
 
@@ -455,7 +324,8 @@ mod tests {
     }
 
     fn setup(controller: Box<dyn Controller>) -> (InProcessRig, LoopParts, LoopSettings) {
-        let config = Config::embedded_default();
+        let mut config = Config::embedded_default();
+        config.backend.sim.mode = eha_config::SimMode::Lockstep;
         let mut rig = InProcessRig::new(SimRigConfig::from_config(&config)).unwrap();
         rig.configure().unwrap();
         rig.activate().unwrap();
@@ -463,12 +333,8 @@ mod tests {
         parts.bank = ControllerBank::single(controller);
         let settings = LoopSettings {
             period_ns: 1_000_000,
-            periods: 50,
-            lockstep: true,
-            max_volts: 10.0,
-            overrun_policy: OverrunPolicy::Skip,
-            priority: 80,
             cpu: None,
+            ..LoopSettings::for_run(&config, 50)
         };
         (rig, parts, settings)
     }
@@ -531,7 +397,7 @@ mod tests {
     }
 
     #[test]
-    fn a_non_finite_command_is_replaced_by_zero() {
+    fn a_non_finite_command_trips_and_the_rig_gets_zero_that_tick() {
         let (rig, parts, settings) = setup(Box::new(Faulty {
             at: 3,
             k: 0,
@@ -539,12 +405,23 @@ mod tests {
         }));
         let (tx, rx) = crate::telemetry::ring(1024);
         let out = run(rig, parts, settings, tx, Arc::new(AtomicBool::new(false))).unwrap();
-        assert!(out.fault.is_none());
+        assert_eq!(
+            out.fault.as_ref().map(|f| f.0),
+            Some(LoopFault::Tripped { at_tick: 3 })
+        );
+        let trip = out.supervisor.trip().unwrap();
+        assert_eq!(trip.reason, crate::supervisor::TripReason::CommandNotFinite);
+        assert_eq!((trip.tick, trip.safe_at_tick), (3, Some(3)));
         let recs = drain(rx);
+        assert_eq!(recs.len(), 4, "the run ends at the trip");
         assert_eq!(recs[2].u, 5.0);
         assert!(recs[3].u_raw.is_nan());
         assert_eq!(recs[3].u, 0.0);
         assert!(recs[3].saturated);
+        // The plant's next period runs on the safe command.
+        let mut rig = out.rig;
+        rig.read().unwrap();
+        assert_eq!(rig.truth().unwrap().u_applied, 0.0);
     }
 
     #[test]

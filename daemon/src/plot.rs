@@ -137,3 +137,72 @@ pub fn draw(path: &Path, records: &[TickRecord], title: &str) -> Result<(), Plot
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
+
+/// Draws the figure of a recording's (or a run's) CSV file into `out_svg`.
+pub fn draw_recording(csv: &Path, out_svg: &Path, title: &str) -> Result<(), PlotError> {
+    let records = crate::recording::read_csv(csv).map_err(|e| PlotError {
+        path: out_svg.display().to_string(),
+        message: e.to_string(),
+    })?;
+    // Time from the first record: a recording starts anywhere in the run.
+    let t0 = records.first().map_or(0.0, |r| r.t);
+    let shifted: Vec<TickRecord> = records
+        .into_iter()
+        .map(|r| TickRecord { t: r.t - t0, ..r })
+        .collect();
+    draw(out_svg, &shifted, title)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_plots_three_panels_with_its_traces() {
+        let dir = std::env::temp_dir().join(format!("eha-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("rec.csv");
+        let svg = dir.join("rec.svg");
+        let _ = std::fs::remove_file(&csv);
+        let meta = crate::recording::RecordingMeta::new(vec!["pid".into()], 0.001, String::new());
+        let mut w = crate::recording::RecordingWriter::create(&csv, false, &meta).unwrap();
+        for k in 5000..6000u64 {
+            let t = k as f64 * 1e-3;
+            w.write(&TickRecord {
+                k,
+                t,
+                r: 0.01 * t.sin(),
+                x_true: 0.0099 * t.sin(),
+                e: 1e-4 * t.sin(),
+                u: 2.0 * t.cos(),
+                ..Default::default()
+            })
+            .unwrap();
+        }
+        let _ = w.finish().unwrap();
+        draw_recording(&csv, &svg, "recording test").unwrap();
+        let text = std::fs::read_to_string(&svg).unwrap();
+        // plotters writes each text node's content on the line after its <text> tag.
+        let lines: Vec<&str> = text.lines().collect();
+        let labels: Vec<&str> = (1..lines.len())
+            .filter(|&i| lines[i - 1].starts_with("<text"))
+            .map(|i| lines[i].trim())
+            .collect();
+        for label in [
+            "recording test",
+            "position [mm]",
+            "tracking error [mm]",
+            "control [V]",
+            "reference",
+            "position (true)",
+        ] {
+            assert!(labels.contains(&label), "{label} missing from {labels:?}");
+        }
+        // The time axis starts at the first record (t = 5 s in the run): 0 to 1 s, not 5 to 6.
+        assert!(labels.contains(&"0.9"), "{labels:?}");
+        assert!(!labels.contains(&"5.5"), "{labels:?}");
+        let bad = draw_recording(&dir.join("missing.csv"), &svg, "x").unwrap_err();
+        assert!(bad.to_string().contains("missing.csv"), "{bad}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -228,6 +228,8 @@ pub struct RunSummary {
     pub speed_vs_realtime: f64,
     pub csv: String,
     pub plot: String,
+    /// The supervisor's trip, if one ended the run.
+    pub trip: Option<crate::service::api::Trip>,
     pub fault: Option<String>,
 }
 

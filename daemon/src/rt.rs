@@ -132,8 +132,12 @@ pub fn prepare_thread(priority: Option<i32>, cpu: Option<usize>, report: &mut Rt
     } else {
         let why = std::io::Error::from_raw_os_error(rc).to_string();
         // Kernels with CONFIG_RT_GROUP_SCHED refuse SCHED_FIFO in a cgroup without RT budget.
+        // (Set-up, before the first period: reading /proc here is fine.)
         Err(if rc == libc::EPERM {
-            format!("{why}; no RT privilege or no RT budget in this cgroup")
+            match crate::notify::rt_budget::explain() {
+                Some(cause) => format!("{why}; {cause}"),
+                None => format!("{why}; no RT privilege or no RT budget in this cgroup"),
+            }
         } else {
             why
         })

@@ -82,31 +82,19 @@ fn write_file(path: &Path, text: &str) -> Result<(), RunError> {
     })
 }
 
-/// Runs the job; the summary is returned even when the loop stopped on a fault (see
-/// `RunSummary::fault`), so that the recording and the report are never lost.
-pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunError> {
-    let config = &opts.config;
-    let periods = (config.run.duration * config.control_loop.rate_hz).round() as u64;
-    let mut parts = assemble::parts(config)?;
-    parts.schedule = schedule::resolve(&opts.switches, &parts.bank, config.period(), periods)?;
-    let controller_name = parts.bank.active_name().to_string();
-    let controller_names: Vec<String> = parts.bank.names().map(str::to_string).collect();
-    let initial_id = parts.bank.active();
-
-    std::fs::create_dir_all(&opts.out_dir).map_err(|source| RunError::OutDir {
-        path: opts.out_dir.display().to_string(),
-        source,
-    })?;
-    // The exact configuration of the run, also what eha-sim reads.
-    let config_path = opts.out_dir.join("config.toml");
-    write_file(&config_path, &config.to_toml_string())?;
-
+/// Starts the simulator when `backend.sim.spawn` says so (`sim_bin`, default: next to this
+/// executable; it reads `config_path`), connects to it over shared memory, and configures and
+/// activates the rig: I/O open, zero pump speed. Shared by a run and the service.
+pub fn connect_rig(
+    config: &Config,
+    config_path: &Path,
+    sim_bin: Option<&Path>,
+) -> Result<(Option<SimProcess>, ShmRig), RunError> {
     let sim_cfg = &config.backend.sim;
     let connect_timeout = Duration::from_millis(sim_cfg.connect_timeout_ms);
-    let mut sim = if sim_cfg.spawn {
-        let bin = opts
-            .sim_bin
-            .clone()
+    let sim = if sim_cfg.spawn {
+        let bin = sim_bin
+            .map(Path::to_path_buf)
             .unwrap_or_else(sim_process::default_sim_binary);
         tracing::info!(
             "starting {} (instance {}, {})",
@@ -122,7 +110,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
             .map(|c| if c == 0 { 1 } else { c - 1 });
         Some(SimProcess::start(
             &bin,
-            &config_path,
+            config_path,
             &sim_cfg.instance,
             sim_cfg.mode.name(),
             sim_cpu,
@@ -151,6 +139,31 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
         .map_err(|e| RunError::Rig(format!("configure: {e}")))?;
     rig.activate()
         .map_err(|e| RunError::Rig(format!("activate: {e}")))?;
+    Ok((sim, rig))
+}
+
+/// Runs the job; the summary is returned even when the loop stopped on a fault (see
+/// `RunSummary::fault`), so that the recording and the report are never lost.
+pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunError> {
+    let config = &opts.config;
+    let periods = (config.run.duration * config.control_loop.rate_hz).round() as u64;
+    let mut parts = assemble::parts(config)?;
+    parts.schedule = schedule::resolve(&opts.switches, &parts.bank, config.period(), periods)?;
+    let controller_name = parts.bank.active_name().to_string();
+    let controller_names: Vec<String> = parts.bank.names().map(str::to_string).collect();
+    let initial_id = parts.bank.active();
+
+    std::fs::create_dir_all(&opts.out_dir).map_err(|source| RunError::OutDir {
+        path: opts.out_dir.display().to_string(),
+        source,
+    })?;
+    // The exact configuration of the run, also what eha-sim reads.
+    let config_path = opts.out_dir.join("config.toml");
+    write_file(&config_path, &config.to_toml_string())?;
+
+    let sim_cfg = &config.backend.sim;
+    let lockstep = sim_cfg.mode == SimMode::Lockstep;
+    let (mut sim, rig) = connect_rig(config, &config_path, opts.sim_bin.as_deref())?;
 
     let mut rt_report = RtReport::default();
     let _dma_guard = if lockstep {
@@ -165,15 +178,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
     let writer = telemetry::spawn_writer(consumer, &csv_path, writer_done.clone())?;
 
     let period_ns = (1e9 / config.control_loop.rate_hz).round() as u64;
-    let settings = LoopSettings {
-        period_ns,
-        periods,
-        lockstep,
-        max_volts: config.actuator.max_volts,
-        overrun_policy: config.control_loop.overrun_policy,
-        priority: config.control_loop.priority,
-        cpu: config.control_loop.cpu,
-    };
+    let settings = LoopSettings::for_run(config, periods);
     tracing::info!(
         "loop: {} periods of {} us, {}",
         settings.periods,
@@ -220,6 +225,11 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
         rt_report.timer_slack_ns = thread.timer_slack_ns;
         rt_text = rt_report.to_string();
     }
+    let names: Vec<&str> = controller_names.iter().map(String::as_str).collect();
+    let trip = outcome
+        .supervisor
+        .trip()
+        .map(|t| t.to_trip(outcome.supervisor.limits(), &names));
     let sim_seconds = records.len() as f64 * config.period();
     let plot_path = opts.out_dir.join("run.svg");
     let summary = RunSummary {
@@ -238,7 +248,18 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
         speed_vs_realtime: if wall > 0.0 { sim_seconds / wall } else { 0.0 },
         csv: written.csv_path.display().to_string(),
         plot: plot_path.display().to_string(),
-        fault: outcome.fault.map(|(_, text)| text),
+        trip: trip.clone(),
+        fault: match outcome.fault {
+            Some((crate::control_loop::LoopFault::Tripped { .. }, _)) => trip.map(|t| {
+                format!(
+                    "supervisor trip at period {} ({}): {}",
+                    t.tick,
+                    crate::supervisor::reason_name(t.reason),
+                    t.detail
+                )
+            }),
+            other => other.map(|(_, text)| text),
+        },
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Output {
         path: "summary.json".into(),

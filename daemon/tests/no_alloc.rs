@@ -2,15 +2,22 @@
 //! a run of 100 periods and a run of 2000 (set-up and tear-down allocate the same in both),
 //! and the same for a run without switches and one that switches controllers many times
 //! (scheduled switches through all five, a request to a bank entry and a freshly built
-//! controller handed in from outside).
+//! controller handed in from outside). The same holds in service mode, with the supervisor,
+//! the status board and the heartbeat: a quiet run allocates as much as one with operator
+//! requests (arm, references in and out, e-stop, reset, disarm) and sensor faults that trip
+//! the supervisor.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64};
 
 use eha_config::{Config, ControllerKind, H2Config, OverrunPolicy, StateSpaceConfig};
 use eha_daemon::control_loop::schedule::{self, SwitchAt};
-use eha_daemon::control_loop::{LoopSettings, run_on_current_thread};
+use eha_daemon::control_loop::{
+    Command, LoopSettings, Request, StatusBoard, run_on_current_thread,
+};
+use eha_daemon::supervisor::TripReason;
 use eha_daemon::{assemble, telemetry};
 use eha_hal::Lifecycle;
 use eha_sim::{InProcessRig, SimRigConfig};
@@ -92,12 +99,10 @@ fn loop_allocations(periods: u64, switching: bool) -> u64 {
     let (producer, consumer) = telemetry::ring(4096);
     let settings = LoopSettings {
         period_ns: 1_000_000,
-        periods,
         lockstep: true,
-        max_volts: config.actuator.max_volts,
         overrun_policy: OverrunPolicy::Skip,
-        priority: 80,
         cpu: None,
+        ..LoopSettings::for_run(&config, periods)
     };
     let stop = AtomicBool::new(false);
     let before = ALLOCATIONS.with(Cell::get);
@@ -134,5 +139,110 @@ fn switching_controllers_does_not_allocate() {
         switching,
         "{} allocations in a run with 41 switches",
         switching.saturating_sub(plain)
+    );
+}
+
+/// Allocations of a service-mode run of `periods` periods; `busy`: eight operator requests
+/// queued before it (taken four per period, the e-stop among them) and sensor faults from the
+/// simulator (NaN for 5 periods at 300, which trips; a 2 mm jump at 1200, seen in fault).
+fn service_allocations(periods: u64, busy: bool) -> (u64, u64) {
+    let config = config_with_h2();
+    let mut sim_cfg = SimRigConfig::from_config(&config);
+    if busy {
+        sim_cfg.faults = vec![
+            "nan@300+5".parse().unwrap(),
+            "jump=0.002@1200".parse().unwrap(),
+        ];
+    }
+    let mut rig = InProcessRig::new(sim_cfg).unwrap();
+    rig.configure().unwrap();
+    rig.activate().unwrap();
+    let mut parts = assemble::parts(&config).unwrap();
+    parts.reference = None;
+    let board = Arc::new(StatusBoard::new());
+    let heartbeat = Arc::new(AtomicU64::new(0));
+    parts.board = Some(board.clone());
+    parts.heartbeat = Some(heartbeat.clone());
+    let mut commands = parts.command_channel(8);
+    if busy {
+        let sine = assemble::reference_from(&eha_config::ReferenceConfig::Sine {
+            amplitude: 0.002,
+            freq_hz: 2.0,
+        })
+        .unwrap();
+        let step = assemble::reference_from(&eha_config::ReferenceConfig::QuasiStep {
+            steps: vec![[0.05, 0.003], [0.2, 0.0]],
+            ramp: 0.05,
+        })
+        .unwrap();
+        let requests = [
+            Request::Arm,
+            Request::SetReference(sine),
+            Request::EStop,
+            Request::Reset,
+            Request::Arm,
+            Request::SetReference(step),
+            Request::StopReference,
+            Request::Disarm,
+        ];
+        for (i, request) in requests.into_iter().enumerate() {
+            commands
+                .send(Command {
+                    id: i as u64 + 1,
+                    request,
+                })
+                .unwrap();
+        }
+    }
+    let (producer, consumer) = telemetry::ring(4096);
+    let settings = LoopSettings {
+        period_ns: 1_000_000,
+        periods,
+        lockstep: true,
+        overrun_policy: OverrunPolicy::Skip,
+        cpu: None,
+        ..LoopSettings::for_service(&config)
+    };
+    let stop = AtomicBool::new(false);
+    let before = ALLOCATIONS.with(Cell::get);
+    let outcome = run_on_current_thread(rig, parts, settings, producer, &stop);
+    let after = ALLOCATIONS.with(Cell::get);
+    assert!(outcome.fault.is_none(), "{:?}", outcome.fault);
+    assert_eq!(outcome.stats.ticks, periods);
+    assert_eq!(
+        heartbeat.load(std::sync::atomic::Ordering::Acquire),
+        periods
+    );
+    let status = board.read();
+    assert_eq!(status.ack.id, if busy { 8 } else { 0 });
+    let trips = outcome.supervisor.trips();
+    if busy {
+        // The e-stop, then the NaN at 300 (the jump finds the rig in fault already).
+        assert_eq!(trips, 2);
+        let trip = outcome.supervisor.trip().unwrap();
+        assert_eq!((trip.reason, trip.tick), (TripReason::SensorNotFinite, 300));
+        // Both references came back out to be dropped here.
+        assert_eq!(commands.collect(), 2);
+    }
+    drop((outcome, consumer));
+    (after - before, trips)
+}
+
+#[test]
+fn the_service_loop_with_requests_and_trips_does_not_allocate() {
+    let (short, _) = service_allocations(100, false);
+    let (quiet, _) = service_allocations(2000, false);
+    let (busy, trips) = service_allocations(2000, true);
+    assert_eq!(
+        short,
+        quiet,
+        "{} allocations in 1900 extra periods",
+        quiet.saturating_sub(short)
+    );
+    assert_eq!(
+        quiet,
+        busy,
+        "{} allocations in a run with 8 requests and {trips} trips",
+        busy.saturating_sub(quiet)
     );
 }

@@ -1,9 +1,11 @@
-//! Reference signals (PLANT.md section 3), each giving r, dr/dt and d2r/dt2 analytically.
+//! Reference signals (PLANT.md section 3, and a chirp), each giving r, dr/dt and d2r/dt2
+//! analytically.
 //!
 //! [`Reference`] is the one type the loop holds: every kind is validated when it is built and
 //! [`Reference::at`] never allocates. Before t = 0 (and at a NaN time) every kind is at rest at
 //! its starting value.
 
+mod chirp;
 mod error;
 mod quasi_step;
 mod stepped_sine;
@@ -11,6 +13,7 @@ mod table;
 
 use std::f64::consts::TAU;
 
+pub use chirp::Chirp;
 pub use error::ReferenceError;
 pub use quasi_step::{QuasiStep, StepPoint};
 pub use stepped_sine::{MAX_FREQUENCIES, SineSegment, SteppedSine};
@@ -42,6 +45,8 @@ pub enum Reference {
     Table(TableRef),
     /// Stepped sines `A (1 - cos w_j t)` for frequency response (Fig. 4.7).
     SteppedSine(SteppedSine),
+    /// A linear chirp `A (1 - cos phi(t))` from f0 to f1, ending at rest.
+    Chirp(Chirp),
 }
 
 impl Reference {
@@ -67,6 +72,7 @@ impl Reference {
             Self::Sine { .. } => "sine",
             Self::Table(_) => "table",
             Self::SteppedSine(_) => "stepped_sine",
+            Self::Chirp(_) => "chirp",
         }
     }
 
@@ -89,7 +95,7 @@ impl Reference {
                     })
                 }
             }
-            Self::QuasiStep(_) | Self::Table(_) | Self::SteppedSine(_) => Ok(()),
+            Self::QuasiStep(_) | Self::Table(_) | Self::SteppedSine(_) | Self::Chirp(_) => Ok(()),
         }
     }
 
@@ -101,6 +107,7 @@ impl Reference {
             Self::Sine { amplitude, freq_hz } => sine(*amplitude, *freq_hz, t),
             Self::Table(table) => table.at(t),
             Self::SteppedSine(s) => s.at(t),
+            Self::Chirp(c) => c.at(t),
         }
     }
 }
@@ -260,8 +267,12 @@ mod tests {
             Reference::sine(0.01, 1.0).unwrap(),
             Reference::Table(TableRef::from_csv_str("t,r\n0,0\n1,1\n").unwrap()),
             Reference::SteppedSine(SteppedSine::new(5e-4, &[10.0], 1, 1, 0.0).unwrap()),
+            Reference::Chirp(Chirp::new(1e-3, 1.0, 5.0, 1.0).unwrap()),
         ];
         let names: Vec<_> = kinds.iter().map(Reference::name).collect();
-        assert_eq!(names, ["d4", "quasi_step", "sine", "table", "stepped_sine"]);
+        assert_eq!(
+            names,
+            ["d4", "quasi_step", "sine", "table", "stepped_sine", "chirp"]
+        );
     }
 }

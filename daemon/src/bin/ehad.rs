@@ -10,6 +10,9 @@ use eha_config::{Config, ControllerKind, SimMode};
 use eha_daemon::control_loop::{ControllerBank, SwitchAt, schedule};
 use eha_daemon::run::{RunOptions, run};
 
+#[path = "ehad/serve.rs"]
+mod serve;
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Mode {
     Lockstep,
@@ -17,10 +20,39 @@ enum Mode {
 }
 
 /// The eha control daemon: runs the fixed-rate loop against the rig, records the run to
-/// CSV, prints the metrics and writes a plot.
+/// CSV, prints the metrics and writes a plot. `ehad serve` runs it as a service instead.
 #[derive(Debug, Parser)]
-#[command(version, about)]
+#[command(version, about, args_conflicts_with_subcommands = true)]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Sub>,
+    #[command(flatten)]
+    rig: RigArgs,
+    /// Length of the run [s].
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Directory for the run's CSV, plot, summary and config. Default: runs/<time>-<controller>.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Switch to controller NAME at time T [s] (tick round(T / Ts)), bumplessly; repeatable.
+    /// Every controller the configuration can build is ready before the run starts.
+    #[arg(long = "switch", value_name = "T:NAME")]
+    switches: Vec<String>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Sub {
+    /// Run as a service: the loop runs until shutdown under the safety supervisor, operated
+    /// with `ehactl` over the control socket; readiness and watchdog for systemd.
+    Serve(serve::ServeArgs),
+}
+
+/// What both the run and the service take: the rig and the controller to start with.
+#[derive(Debug, Clone, clap::Args)]
+struct RigArgs {
     /// Rig configuration (TOML). Default: the built-in simulated rig.
     #[arg(short, long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -28,9 +60,6 @@ struct Cli {
     /// realtime: the loop runs on the clock.
     #[arg(long, value_enum)]
     mode: Option<Mode>,
-    /// Length of the run [s].
-    #[arg(long, value_name = "SECONDS")]
-    duration: Option<f64>,
     /// Controller to start with (hinf_pi_ff, pid, h2, rsmc, wang_smc).
     #[arg(long, value_name = "NAME")]
     controller: Option<String>,
@@ -38,9 +67,6 @@ struct Cli {
     /// for another plant.
     #[arg(long, value_name = "FILE")]
     gains: Option<PathBuf>,
-    /// Directory for the run's CSV, plot, summary and config. Default: runs/<time>-<controller>.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
     /// Shared-memory instance name of the simulator.
     #[arg(long, value_name = "NAME")]
     instance: Option<String>,
@@ -53,46 +79,45 @@ struct Cli {
     /// How long to wait for the simulator [ms].
     #[arg(long, value_name = "MS")]
     connect_timeout_ms: Option<u64>,
-    /// Switch to controller NAME at time T [s] (tick round(T / Ts)), bumplessly; repeatable.
-    /// Every controller the configuration can build is ready before the run starts.
-    #[arg(long = "switch", value_name = "T:NAME")]
-    switches: Vec<String>,
-    /// Print the summary as JSON instead of a table.
-    #[arg(long)]
-    json: bool,
 }
 
-fn load(cli: &Cli) -> Result<Config, String> {
-    let mut config = match &cli.config {
+/// The configuration with the command line's overrides, checked.
+fn load_rig(rig: &RigArgs) -> Result<Config, String> {
+    let mut config = match &rig.config {
         Some(path) => Config::load(path).map_err(|e| e.to_string())?,
         None => Config::embedded_default(),
     };
-    if let Some(mode) = cli.mode {
+    if let Some(mode) = rig.mode {
         config.backend.sim.mode = match mode {
             Mode::Lockstep => SimMode::Lockstep,
             Mode::Realtime => SimMode::Realtime,
         };
     }
-    if let Some(d) = cli.duration {
-        config.run.duration = d;
-    }
-    if let Some(name) = &cli.controller {
+    if let Some(name) = &rig.controller {
         config.controller.kind = ControllerKind::from_name(name).map_err(|e| e.to_string())?;
     }
-    if let Some(path) = &cli.gains {
+    if let Some(path) = &rig.gains {
         let file = eha_config::GainsFile::load(path).map_err(|e| e.to_string())?;
         config
             .apply_gains(&file, &path.display().to_string())
             .map_err(|e| e.to_string())?;
     }
-    if let Some(instance) = &cli.instance {
+    if let Some(instance) = &rig.instance {
         config.backend.sim.instance = instance.clone();
     }
-    if cli.no_spawn_sim {
+    if rig.no_spawn_sim {
         config.backend.sim.spawn = false;
     }
-    if let Some(ms) = cli.connect_timeout_ms {
+    if let Some(ms) = rig.connect_timeout_ms {
         config.backend.sim.connect_timeout_ms = ms;
+    }
+    Ok(config)
+}
+
+fn load(cli: &Cli) -> Result<Config, String> {
+    let mut config = load_rig(&cli.rig)?;
+    if let Some(d) = cli.duration {
+        config.run.duration = d;
     }
     config.check("command line").map_err(|e| e.to_string())?;
     Ok(config)
@@ -122,13 +147,16 @@ fn default_out_dir(config: &Config) -> PathBuf {
 }
 
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(Sub::Serve(args)) = &cli.command {
+        return serve::main(args);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
     let loaded = load(&cli).and_then(|c| switches(&cli, &c).map(|s| (c, s)));
     let (config, switches) = match loaded {
         Ok(c) => c,
@@ -148,7 +176,7 @@ fn main() -> ExitCode {
     let opts = RunOptions {
         config,
         out_dir,
-        sim_bin: cli.sim_bin.clone(),
+        sim_bin: cli.rig.sim_bin.clone(),
         switches,
     };
     match run(&opts, stop) {

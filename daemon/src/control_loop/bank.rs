@@ -241,4 +241,19 @@ impl ControllerBank {
         self.active = usize::from(id);
         Ok(old)
     }
+
+    /// Puts `controller` in slot `id` without changing which slot is active; returns what was
+    /// there, to be dropped elsewhere. `Err` gives the controller back when `id` is out of
+    /// range. Loop thread: moves boxes only.
+    #[inline]
+    pub(crate) fn replace(
+        &mut self,
+        id: ControllerId,
+        controller: Box<dyn Controller>,
+    ) -> Result<Option<Box<dyn Controller>>, Box<dyn Controller>> {
+        match self.slots.get_mut(usize::from(id)) {
+            Some(slot) => Ok(slot.controller.replace(controller)),
+            None => Err(controller),
+        }
+    }
 }

@@ -60,13 +60,10 @@ pub(crate) fn held_level_config() -> Config {
 
 fn settings(config: &Config, periods: u64) -> LoopSettings {
     LoopSettings {
-        period_ns: (1e9 * config.period()).round() as u64,
-        periods,
         lockstep: true,
-        max_volts: config.actuator.max_volts,
         overrun_policy: OverrunPolicy::Skip,
-        priority: 80,
         cpu: None,
+        ..LoopSettings::for_run(config, periods)
     }
 }
 

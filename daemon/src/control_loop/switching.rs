@@ -20,6 +20,12 @@ pub enum SwitchRequest {
         slot: ControllerId,
         controller: Box<dyn Controller>,
     },
+    /// Put a controller built outside into `slot` without making it active (reloaded gains);
+    /// if the slot is the active one it runs from the next tick, started bumplessly.
+    Replace {
+        slot: ControllerId,
+        controller: Box<dyn Controller>,
+    },
 }
 
 impl std::fmt::Debug for SwitchRequest {
@@ -28,6 +34,11 @@ impl std::fmt::Debug for SwitchRequest {
             SwitchRequest::To(id) => f.debug_tuple("To").field(id).finish(),
             SwitchRequest::Install { slot, controller } => f
                 .debug_struct("Install")
+                .field("slot", slot)
+                .field("controller", &controller.name())
+                .finish(),
+            SwitchRequest::Replace { slot, controller } => f
+                .debug_struct("Replace")
                 .field("slot", slot)
                 .field("controller", &controller.name())
                 .finish(),
@@ -174,6 +185,24 @@ impl SwitchHandle {
         Ok(())
     }
 
+    /// Hands the loop a controller built here for the slot of its name, without switching to
+    /// it (reloaded gains): the active controller stays active (and, if it is the one
+    /// replaced, the new one takes over bumplessly at the next tick).
+    pub fn replace(&mut self, controller: Box<dyn Controller>) -> Result<(), SwitchError> {
+        let id = self.id_of(controller.name())?;
+        self.send(SwitchRequest::Replace {
+            slot: id,
+            controller,
+        })?;
+        self.slots[usize::from(id)].1 = true;
+        Ok(())
+    }
+
+    /// Slot names by id, whether each holds a controller, and why not.
+    pub fn slots(&self) -> &[(&'static str, bool, &'static str)] {
+        &self.slots
+    }
+
     /// Drops, on this thread, the controllers the loop has sent back; returns how many.
     /// (Every request calls it first.)
     pub fn collect(&mut self) -> usize {
@@ -197,7 +226,11 @@ impl SwitchPort {
     #[inline]
     pub(crate) fn take(&mut self) -> Option<SwitchRequest> {
         match self.requests.peek() {
-            Ok(SwitchRequest::Install { .. }) if self.returned.slots() == 0 => None,
+            Ok(SwitchRequest::Install { .. } | SwitchRequest::Replace { .. })
+                if self.returned.slots() == 0 =>
+            {
+                None
+            }
             Ok(_) => self.requests.pop().ok(),
             Err(_) => None,
         }

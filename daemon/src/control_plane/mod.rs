@@ -1,1 +1,19 @@
-//! (being written: the tokio Unix-socket control plane)
+//! The operator control plane of `ehad serve`: a Unix-domain socket speaking a small
+//! versioned JSON protocol (one request per line, see [`protocol`]), served on tokio off the
+//! loop thread. Requests that change what the rig does need the operator group; reads need
+//! the viewer group (see [`access`]). [`client`] is the blocking client `ehactl` uses.
+
+pub mod access;
+pub mod client;
+pub mod protocol;
+pub mod server;
+
+pub use access::{Peer, Policy, Role};
+pub use client::{Client, ClientError};
+pub use protocol::{Command, ErrorBody, ErrorKind};
+pub use server::{BoundSocket, ControlPlane, ServeError, bind, serve};
+
+#[cfg(test)]
+mod fake;
+#[cfg(test)]
+mod tests;

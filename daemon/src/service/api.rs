@@ -45,6 +45,8 @@ pub enum TripReason {
     BackendError,
     OverrunBurst,
     LoopPanic,
+    /// The controller returned NaN or infinity (a defect; its state is not to be trusted).
+    CommandNotFinite,
 }
 
 /// A trip as recorded by the supervisor.
@@ -146,7 +148,8 @@ pub struct Stats {
 
 /// Why a request was refused. The control plane sends the text to the client.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+// Adjacently tagged: internal tagging cannot carry the newtype variants' strings.
+#[serde(tag = "kind", content = "detail", rename_all = "snake_case")]
 pub enum Refusal {
     /// The client may not do this (e.g. not in the operator group).
     #[error("not permitted: {0}")]
@@ -197,4 +200,32 @@ pub trait ServiceApi: Send + Sync + 'static {
     fn record_stop(&self) -> Result<RecordingSummary, Refusal>;
     /// Safe state, stop the loop, flush recordings, exit.
     fn shutdown(&self);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_refusal_round_trips_through_json() {
+        let all = [
+            Refusal::NotPermitted("operator group eha-operator".into()),
+            Refusal::WrongState {
+                state: "fault".into(),
+                reason: "reset first".into(),
+            },
+            Refusal::BadRequest {
+                field: "reference.amplitude".into(),
+                value: "-1".into(),
+                expected: "a finite number > 0".into(),
+            },
+            Refusal::Failed("disk full".into()),
+            Refusal::LoopGone,
+        ];
+        for r in all {
+            let json = serde_json::to_string(&r).unwrap();
+            let back: Refusal = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, r, "{json}");
+        }
+    }
 }

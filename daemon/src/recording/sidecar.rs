@@ -1,0 +1,120 @@
+//! The sidecar `<name>.meta.json`: what a reader of the CSV needs besides the numbers.
+//! Written when the recording starts (so a crash still leaves it, marked incomplete) and
+//! replaced atomically (temporary file, fsync, rename) when it finishes.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::columns::{COLUMNS, Kind};
+use super::{RecordingError, RecordingMeta, create_new};
+
+/// Version of the sidecar layout.
+pub const SIDECAR_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Column {
+    pub name: String,
+    /// "integer", "number" or "bool".
+    pub kind: String,
+    pub description: String,
+}
+
+/// The sidecar's content.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sidecar {
+    pub format: String,
+    pub version: u32,
+    pub csv: String,
+    pub mcap: Option<String>,
+    #[serde(flatten)]
+    pub meta: RecordingMeta,
+    pub columns: Vec<Column>,
+    /// False until the recording was finished (flushed and fsynced).
+    pub complete: bool,
+    pub records: u64,
+    pub first_tick: Option<u64>,
+    pub last_tick: Option<u64>,
+    /// Ticks between the first and the last record that are not in the file (ring overflow).
+    pub missing_ticks: u64,
+}
+
+impl Sidecar {
+    pub(super) fn new(csv: &Path, mcap: Option<&Path>, meta: &RecordingMeta) -> Self {
+        let name = |p: &Path| {
+            p.file_name()
+                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into())
+        };
+        Sidecar {
+            format: "eha-recording".into(),
+            version: SIDECAR_VERSION,
+            csv: name(csv),
+            mcap: mcap.map(name),
+            meta: meta.clone(),
+            columns: COLUMNS
+                .iter()
+                .map(|&(name, kind, description)| Column {
+                    name: name.into(),
+                    kind: match kind {
+                        Kind::Integer => "integer",
+                        Kind::Number => "number",
+                        Kind::Bool => "bool",
+                    }
+                    .into(),
+                    description: description.into(),
+                })
+                .collect(),
+            complete: false,
+            records: 0,
+            first_tick: None,
+            last_tick: None,
+            missing_ticks: 0,
+        }
+    }
+
+    fn bytes(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec_pretty(self).unwrap_or_default();
+        v.push(b'\n');
+        v
+    }
+
+    /// First version: must not exist yet.
+    pub(super) fn create(&self, path: &Path) -> Result<(), RecordingError> {
+        let mut f = create_new(path)?;
+        f.write_all(&self.bytes())
+            .and_then(|()| f.sync_all())
+            .map_err(|source| RecordingError::Sync {
+                path: path.to_path_buf(),
+                source,
+            })
+    }
+
+    /// Final version, replacing the first atomically.
+    pub(super) fn replace(&self, path: &Path) -> Result<(), RecordingError> {
+        let mut tmp = PathBuf::from(path);
+        tmp.as_mut_os_string().push(".tmp");
+        let sync = |p: &Path, source| RecordingError::Sync {
+            path: p.to_path_buf(),
+            source,
+        };
+        let mut f = std::fs::File::create(&tmp).map_err(|source| RecordingError::Create {
+            path: tmp.clone(),
+            source,
+        })?;
+        f.write_all(&self.bytes())
+            .and_then(|()| f.sync_all())
+            .map_err(|e| sync(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| sync(path, e))
+    }
+
+    /// Reads a sidecar back.
+    pub fn read(path: &Path) -> Result<Sidecar, RecordingError> {
+        let read = |message: String| RecordingError::Read {
+            path: path.to_path_buf(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| read(e.to_string()))?;
+        serde_json::from_str(&text).map_err(|e| read(e.to_string()))
+    }
+}

@@ -1,0 +1,194 @@
+//! Shared by the service tests: a real `eha-sim` process (with `--inject` faults) that the
+//! service connects to over shared memory in lockstep, and bounded waits on the service's
+//! status. Ticks are counted, never wall time (the wall-clock bounds only keep a broken loop
+//! from hanging the test).
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use eha_config::{Config, SimMode};
+use eha_daemon::service::{Refusal, ServeOptions, Service, ServiceApi, Status};
+
+/// `eha-sim` next to the test executable's directory (target/<profile>/eha-sim), built by
+/// `cargo build --bins` before the tests (as the README's test command does).
+pub fn sim_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target directory");
+    let path = dir.join("eha-sim");
+    assert!(
+        path.exists(),
+        "{} is not built: build the binaries first (`cargo build --workspace --bins && cargo test --workspace`)",
+        path.display()
+    );
+    path
+}
+
+pub fn unique(tag: &str) -> String {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "s{}-{tag}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// The shipped rig in lockstep against a simulator started by the test, recordings in `dir`.
+pub fn lockstep_config(dir: &Path, instance: &str) -> Config {
+    let mut c = Config::embedded_default();
+    c.backend.sim.mode = SimMode::Lockstep;
+    c.backend.sim.spawn = false;
+    c.backend.sim.instance = instance.to_string();
+    // A killed simulator is noticed after this long (a lockstep read waits for the sample).
+    c.backend.sim.sample_timeout_ms = 300;
+    c.control_loop.cpu = None;
+    c.recording.dir = dir.display().to_string();
+    c.recording.mcap = false;
+    c.check("test").unwrap();
+    c
+}
+
+/// A running `eha-sim`; killed when dropped.
+pub struct Sim {
+    child: Child,
+}
+
+impl Sim {
+    /// Starts `eha-sim` for `config` (written to `dir`) with the `--inject` faults, and waits
+    /// for its ready line.
+    pub fn start(dir: &Path, config: &Config, inject: &[String]) -> Sim {
+        let path = dir.join(format!("{}.toml", config.backend.sim.instance));
+        std::fs::write(&path, config.to_toml_string()).unwrap();
+        let mut cmd = Command::new(sim_binary());
+        cmd.arg("--config")
+            .arg(&path)
+            .args(["--mode", "lockstep", "--peer-timeout-ms", "0"])
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        for f in inject {
+            cmd.args(["--inject", f]);
+        }
+        let mut child = cmd.spawn().expect("eha-sim starts");
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut lines = BufReader::new(stdout).lines();
+            if let Some(Ok(line)) = lines.next() {
+                let _ = tx.send(line);
+            }
+            // Keep draining so the simulator never blocks on a full pipe.
+            for _ in lines {}
+        });
+        let line = rx
+            .recv_timeout(Duration::from_secs(30))
+            .expect("eha-sim reports ready");
+        assert!(line.starts_with("eha-sim ready"), "{line}");
+        Sim { child }
+    }
+
+    /// SIGKILL: the rig's backend vanishes mid-run.
+    pub fn kill(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The service on `config`'s simulator.
+pub fn serve(config: &Config) -> (Service, Arc<dyn ServiceApi>) {
+    let service =
+        Service::start(ServeOptions::new(config.clone(), None)).expect("the service starts");
+    let api = service.api();
+    (service, api)
+}
+
+/// Polls the status until `done` holds.
+pub fn until(api: &Arc<dyn ServiceApi>, what: &str, done: impl Fn(&Status) -> bool) -> Status {
+    let end = Instant::now() + Duration::from_secs(120);
+    loop {
+        let s = api.status();
+        if done(&s) {
+            return s;
+        }
+        assert!(
+            Instant::now() < end,
+            "gave up waiting for {what}: status {s:#?}"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// `r` is a `WrongState` refusal whose reason says `wanted`.
+pub fn refused(r: Result<(), Refusal>, wanted: &str) {
+    match r {
+        Err(Refusal::WrongState { state, reason }) => assert!(
+            reason.contains(wanted),
+            "`{wanted}` not in the refusal `{reason}` (state {state})"
+        ),
+        other => panic!("expected a refusal saying `{wanted}`, got {other:?}"),
+    }
+}
+
+/// One row of a recording.
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    pub k: u64,
+    pub r: f64,
+    pub dr: f64,
+    pub y: f64,
+    pub u: f64,
+    pub controller: u8,
+    pub switched: bool,
+}
+
+pub fn read_csv(path: &Path) -> Vec<Row> {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    let col = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {headers:?}"))
+    };
+    let (ck, cr, cdr, cy, cu, cc, cs) = (
+        col("k"),
+        col("r"),
+        col("dr"),
+        col("y"),
+        col("u"),
+        col("controller"),
+        col("switched"),
+    );
+    reader
+        .records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            let f = |i: usize| rec[i].parse::<f64>().unwrap();
+            Row {
+                k: rec[ck].parse().unwrap(),
+                r: f(cr),
+                dr: f(cdr),
+                y: f(cy),
+                u: f(cu),
+                controller: rec[cc].parse().unwrap(),
+                switched: &rec[cs] == "true",
+            }
+        })
+        .collect()
+}
