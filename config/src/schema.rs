@@ -451,7 +451,7 @@ impl Default for SupervisorConfig {
             soft_max: 0.055,
             min_ferror: 0.012,
             ferror_per_speed: 0.1,
-            stale_periods: 20,
+            stale_periods: 100,
             frozen_periods: 25,
             frozen_min_volts: 1.0,
             jump_speed_factor: 3.0,

@@ -93,10 +93,12 @@ pub(super) fn run_periods<R: Rig>(
         let woke = rt::now_ns();
 
         // Read, and check the sample.
+        let mut fresh = true;
         let (y, seq) = match rig.read() {
             Ok(sample) => {
                 if sample.seq == st.last_seq {
                     st.stats.stale_samples += 1;
+                    fresh = false;
                 }
                 st.last_seq = sample.seq;
                 st.supervisor.on_sample(k, sample.seq, sample.position);
@@ -144,7 +146,9 @@ pub(super) fn run_periods<R: Rig>(
         let reference = st.reference.at(k);
         let reference_next = st.reference.at(k + 1);
         let t = k as f64 * ts;
-        let estimate = parts.ekf.step(y, st.u_prev);
+        // A stale sample (real time: the simulator's period and ours are not synchronised) is
+        // last period's position: for the EKF it is a missing measurement, not a new one.
+        let estimate = parts.ekf.step(if fresh { y } else { f64::NAN }, st.u_prev);
         let input = ControlInput {
             t,
             reference,

@@ -131,6 +131,7 @@ impl ServiceApi for Fake {
             dropped_records: 0,
             lateness_bounds_us: vec![10.0, 100.0],
             lateness_counts: vec![5, 2, 1],
+            lateness_max_us: 150.0,
             compute_ns: [1000.0, 2000.0, 3000.0],
             trips: 0,
             switches: 0,

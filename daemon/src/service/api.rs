@@ -140,6 +140,8 @@ pub struct Stats {
     /// bucket is everything above the last edge), counts in `lateness_counts`.
     pub lateness_bounds_us: Vec<f64>,
     pub lateness_counts: Vec<u64>,
+    /// Largest lateness seen [us].
+    pub lateness_max_us: f64,
     /// Per-tick compute p50/p99/max over a recent window [ns].
     pub compute_ns: [f64; 3],
     pub trips: u64,

@@ -331,12 +331,13 @@ impl ServiceApi for ServiceHandle {
 
     fn stats(&self) -> Stats {
         let s = self.board.read();
-        let (lateness_counts, compute_ns) = match self.recorder_view.lock() {
+        let (lateness_counts, lateness_max_us, compute_ns) = match self.recorder_view.lock() {
             Ok(v) => (
                 v.window.lateness_counts.to_vec(),
+                v.window.lateness_max_us,
                 v.window.compute_percentiles(),
             ),
-            Err(_) => (vec![0; LATENESS_BOUNDS_US.len() + 1], [0.0; 3]),
+            Err(_) => (vec![0; LATENESS_BOUNDS_US.len() + 1], 0.0, [0.0; 3]),
         };
         Stats {
             ticks: s.stats.ticks,
@@ -347,6 +348,7 @@ impl ServiceApi for ServiceHandle {
             dropped_records: s.stats.dropped_records,
             lateness_bounds_us: LATENESS_BOUNDS_US.to_vec(),
             lateness_counts,
+            lateness_max_us,
             compute_ns,
             trips: s.trips,
             switches: s.stats.switches,

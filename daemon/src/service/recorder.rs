@@ -29,10 +29,28 @@ pub(crate) enum RecorderMsg {
     },
 }
 
+/// Buckets of the lateness histogram: 1 us wide to 100 us, 10 us to 1 ms, 100 us to 20 ms
+/// (fine enough that percentiles from it compare with cyclictest's 1 us histogram).
+const LATENESS_BUCKETS: usize = 100 + 90 + 190;
+
 /// Upper edges of the lateness histogram [us]; the last bucket is everything above.
-pub const LATENESS_BOUNDS_US: [f64; 10] = [
-    5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0,
-];
+pub const LATENESS_BOUNDS_US: [f64; LATENESS_BUCKETS] = lateness_bounds();
+
+const fn lateness_bounds() -> [f64; LATENESS_BUCKETS] {
+    let mut b = [0.0; LATENESS_BUCKETS];
+    let mut i = 0;
+    while i < LATENESS_BUCKETS {
+        b[i] = if i < 100 {
+            (i + 1) as f64
+        } else if i < 190 {
+            100.0 + 10.0 * (i - 99) as f64
+        } else {
+            1000.0 + 100.0 * (i - 189) as f64
+        };
+        i += 1;
+    }
+    b
+}
 /// Ticks over which the compute-time percentiles are taken.
 pub const COMPUTE_WINDOW: usize = 4096;
 
@@ -40,6 +58,8 @@ pub const COMPUTE_WINDOW: usize = 4096;
 #[derive(Debug, Clone)]
 pub(crate) struct Window {
     pub lateness_counts: [u64; LATENESS_BOUNDS_US.len() + 1],
+    /// Largest lateness seen [us].
+    pub lateness_max_us: f64,
     compute: Vec<u64>,
     next: usize,
 }
@@ -48,6 +68,7 @@ impl Default for Window {
     fn default() -> Self {
         Window {
             lateness_counts: [0; LATENESS_BOUNDS_US.len() + 1],
+            lateness_max_us: 0.0,
             compute: Vec::with_capacity(COMPUTE_WINDOW),
             next: 0,
         }
@@ -57,10 +78,8 @@ impl Default for Window {
 impl Window {
     fn push(&mut self, r: &TickRecord) {
         let us = r.lateness_ns as f64 * 1e-3;
-        let bucket = LATENESS_BOUNDS_US
-            .iter()
-            .position(|&b| us <= b)
-            .unwrap_or(LATENESS_BOUNDS_US.len());
+        self.lateness_max_us = self.lateness_max_us.max(us);
+        let bucket = LATENESS_BOUNDS_US.partition_point(|&b| b < us);
         self.lateness_counts[bucket] += 1;
         if self.compute.len() < COMPUTE_WINDOW {
             self.compute.push(r.compute_ns);

@@ -27,6 +27,8 @@ pub struct Options {
     pub sample_timeout_ms: Option<u64>,
     /// Start eha-sim here and pass --no-spawn-sim (so the test knows its pid).
     pub own_sim: bool,
+    /// `eha-sim --inject` faults (with `own_sim`), e.g. `nan@3000+500`.
+    pub sim_faults: Vec<String>,
     /// Extra environment for ehad (NOTIFY_SOCKET, WATCHDOG_USEC, ...).
     pub env: Vec<(String, String)>,
 }
@@ -78,7 +80,13 @@ pub fn start(opts: &Options) -> Daemon {
     let config_path = dir.path().join("rig.toml");
     std::fs::write(&config_path, config.to_toml_string()).unwrap();
 
-    let sim = opts.own_sim.then(|| start_sim(&config_path, &instance));
+    assert!(
+        opts.own_sim || opts.sim_faults.is_empty(),
+        "sim_faults need own_sim"
+    );
+    let sim = opts
+        .own_sim
+        .then(|| start_sim(&config_path, &instance, &opts.sim_faults));
     let log = dir.path().join("ehad.log");
     let log_file = std::fs::File::create(&log).unwrap();
     let mut cmd = Command::new(bin("ehad"));
@@ -118,11 +126,12 @@ pub fn start(opts: &Options) -> Daemon {
 }
 
 /// eha-sim started by the test, returned once it printed its ready line.
-fn start_sim(config: &Path, instance: &str) -> Child {
+fn start_sim(config: &Path, instance: &str, faults: &[String]) -> Child {
     let mut child = Command::new(bin("eha-sim"))
         .arg("--config")
         .arg(config)
         .args(["--instance", instance, "--mode", "lockstep"])
+        .args(faults.iter().flat_map(|f| ["--inject", f.as_str()]))
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

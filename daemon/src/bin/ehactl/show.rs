@@ -150,12 +150,21 @@ pub fn stats(s: &Value) -> String {
         .unwrap_or_default();
     if !counts.is_empty() {
         out.push("wake-up lateness:".into());
-        let most = counts.iter().copied().max().unwrap_or(0).max(1);
+        // The service's buckets are fine (1 us at the bottom); shown on coarse edges.
+        const SHOWN: [f64; 10] = [
+            5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0,
+        ];
+        let mut coarse = [0u64; SHOWN.len() + 1];
         for (i, n) in counts.iter().enumerate() {
-            let label = match (bounds.get(i), i.checked_sub(1).and_then(|j| bounds.get(j))) {
-                (Some(hi), _) => format!("<= {hi} us"),
-                (None, Some(lo)) => format!(" > {lo} us"),
-                (None, None) => "all".into(),
+            // Bucket i holds (bounds[i-1], bounds[i]]; the last holds everything above.
+            let upper = bounds.get(i).copied().unwrap_or(f64::INFINITY);
+            coarse[SHOWN.partition_point(|&e| e < upper)] += n;
+        }
+        let most = coarse.iter().copied().max().unwrap_or(0).max(1);
+        for (i, n) in coarse.iter().enumerate() {
+            let label = match SHOWN.get(i) {
+                Some(hi) => format!("<= {hi} us"),
+                None => format!(" > {} us", SHOWN[SHOWN.len() - 1]),
             };
             let bar = "#".repeat(((*n as f64 / most as f64) * 40.0).ceil() as usize);
             out.push(
@@ -163,6 +172,9 @@ pub fn stats(s: &Value) -> String {
                     .trim_end()
                     .to_string(),
             );
+        }
+        if let Some(m) = s["lateness_max_us"].as_f64() {
+            out.push(format!("  max {m:.1} us"));
         }
     }
     out.join("\n")
@@ -234,10 +246,14 @@ mod tests {
             "compute_ns": [1000.0, 2000.0, 5000.0]
         });
         let text = stats(&s);
-        assert!(
-            text.contains("<= 10 us") && text.contains("> 100 us"),
-            "{text}"
-        );
+        // Fine buckets are summed onto the shown edges; the overflow bucket is "> 5000 us".
+        let count = |label: &str| -> u64 {
+            let line = text.lines().find(|l| l.contains(label)).unwrap();
+            line.split_whitespace().nth(3).unwrap().parse().unwrap()
+        };
+        assert_eq!(count("<= 10 us"), 3, "{text}");
+        assert_eq!(count("<= 100 us"), 2, "{text}");
+        assert_eq!(count("> 5000 us"), 1, "{text}");
         assert!(text.contains("p99 2.0 us"), "{text}");
     }
 }

@@ -1,0 +1,128 @@
+//! Trips seen from the operator's side: `ehad serve` (lockstep) with faults injected into its
+//! simulator or commanded through `ehactl`; `ehactl status` names the reason, `arm` is refused
+//! until `reset`, and `reset` is refused while the cause persists. (Every trip kind, with the
+//! exact tick counts, is tested through the service API in daemon/tests/service_faults.rs.)
+
+#[path = "operator_harness/mod.rs"]
+mod harness;
+
+use std::time::Instant;
+
+use harness::{Daemon, Options, PATIENCE, start, stderr, stdout};
+
+fn ok(d: &Daemon, args: &[&str]) -> String {
+    let o = d.ehactl(args);
+    assert!(
+        o.status.success(),
+        "ehactl {args:?} failed ({}): {}\n--- daemon log ---\n{}",
+        o.status,
+        stderr(&o),
+        d.log_text()
+    );
+    stdout(&o)
+}
+
+/// `ehactl ARGS` is refused by the daemon (exit 1); returns its message.
+fn refused(d: &Daemon, args: &[&str]) -> String {
+    let o = d.ehactl(args);
+    assert_eq!(o.status.code(), Some(1), "ehactl {args:?}: {}", stdout(&o));
+    stderr(&o)
+}
+
+fn status(d: &Daemon) -> serde_json::Value {
+    let text = ok(d, &["status", "--json"]);
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Polls `ehactl status` until the rig is in fault (a hang guard, not a measurement).
+fn wait_fault(d: &Daemon) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        let s = status(d);
+        if s["lifecycle"] == "fault" {
+            return s;
+        }
+        assert!(start.elapsed() < PATIENCE, "no trip: {s}\n{}", d.log_text());
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn estop_latches_until_reset_and_arm_is_refused_meanwhile() {
+    let mut d = start(&Options::default());
+    ok(&d, &["arm"]);
+    ok(&d, &["estop"]);
+    let s = wait_fault(&d);
+    assert_eq!(s["trip"]["reason"], "e_stop", "{s}");
+    assert!(s["estop_latched"] == true);
+    let t = &s["trip"];
+    let (tick, safe) = (
+        t["tick"].as_u64().unwrap(),
+        t["safe_at_tick"].as_u64().unwrap(),
+    );
+    assert!(safe <= tick + 1, "safe state at {safe}, trip at {tick}");
+    let human = ok(&d, &["status"]);
+    assert!(human.contains("e_stop"), "{human}");
+    let why = refused(&d, &["arm"]);
+    assert!(why.contains("reset"), "{why}");
+    ok(&d, &["reset"]);
+    assert_eq!(status(&d)["lifecycle"], "inactive");
+    ok(&d, &["arm"]);
+    assert_eq!(status(&d)["lifecycle"], "armed");
+    ok(&d, &["shutdown"]);
+    assert!(d.wait_exit().success());
+}
+
+#[test]
+fn a_nan_sample_trips_within_two_periods_and_reset_waits_for_it_to_clear() {
+    // NaN for sensor periods 3000..3499 of the simulator (lockstep: one per loop tick).
+    let mut d = start(&Options {
+        own_sim: true,
+        sim_faults: vec!["nan@3000+500".into()],
+        ..Options::default()
+    });
+    ok(&d, &["arm"]);
+    let s = wait_fault(&d);
+    let t = &s["trip"];
+    assert_eq!(t["reason"], "sensor_not_finite", "{s}");
+    let (tick, safe) = (
+        t["tick"].as_u64().unwrap(),
+        t["safe_at_tick"].as_u64().unwrap(),
+    );
+    // The loop's ticks and the simulator's periods can differ by the connection's start-up
+    // periods; the trip is at the first NaN the loop sees, and 0 V follows within 2 periods.
+    assert!(safe <= tick + 2, "safe state at {safe}, trip at {tick}");
+    assert!(refused(&d, &["arm"]).contains("reset"));
+    // While the NaN lasts, reset is refused naming the cause; afterwards it works.
+    let now = s["heartbeat"].as_u64().unwrap();
+    if now < 3450 {
+        let why = refused(&d, &["reset"]);
+        assert!(why.contains("persists"), "{why}");
+    }
+    d.wait_heartbeat_past(3600);
+    ok(&d, &["reset"]);
+    ok(&d, &["arm"]);
+    ok(&d, &["shutdown"]);
+    assert!(d.wait_exit().success());
+}
+
+#[test]
+fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
+    let mut d = start(&Options {
+        own_sim: true,
+        sample_timeout_ms: Some(300),
+        ..Options::default()
+    });
+    ok(&d, &["arm"]);
+    let sim = d.sim.as_mut().unwrap();
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+    let s = wait_fault(&d);
+    assert_eq!(s["trip"]["reason"], "backend_error", "{s}");
+    assert_eq!(s["command_volts"].as_f64(), Some(0.0), "{s}");
+    assert!(refused(&d, &["arm"]).contains("reset"));
+    let why = refused(&d, &["reset"]);
+    assert!(why.contains("persists"), "{why}");
+    ok(&d, &["shutdown"]);
+    d.wait_exit();
+}
