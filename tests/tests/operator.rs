@@ -9,19 +9,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use eha_daemon::control_plane::{Client, Command};
-use harness::{Daemon, Options, start, stderr, stdout};
-
-fn ok(d: &Daemon, args: &[&str]) -> String {
-    let o = d.ehactl(args);
-    assert!(
-        o.status.success(),
-        "ehactl {args:?} failed ({}): {}\n--- daemon log ---\n{}",
-        o.status,
-        stderr(&o),
-        d.log_text()
-    );
-    stdout(&o)
-}
+use harness::{Daemon, Options, ok, start, stderr, stdout};
 
 fn json(d: &Daemon, args: &[&str]) -> serde_json::Value {
     let mut all = args.to_vec();

@@ -8,19 +8,7 @@ mod harness;
 
 use std::time::Instant;
 
-use harness::{Daemon, Options, PATIENCE, start, stderr, stdout};
-
-fn ok(d: &Daemon, args: &[&str]) -> String {
-    let o = d.ehactl(args);
-    assert!(
-        o.status.success(),
-        "ehactl {args:?} failed ({}): {}\n--- daemon log ---\n{}",
-        o.status,
-        stderr(&o),
-        d.log_text()
-    );
-    stdout(&o)
-}
+use harness::{Daemon, Options, PATIENCE, ok, start, stderr, stdout};
 
 /// `ehactl ARGS` is refused by the daemon (exit 1); returns its message.
 fn refused(d: &Daemon, args: &[&str]) -> String {
@@ -75,10 +63,11 @@ fn estop_latches_until_reset_and_arm_is_refused_meanwhile() {
 
 #[test]
 fn a_nan_sample_trips_within_two_periods_and_reset_waits_for_it_to_clear() {
-    // NaN for sensor periods 3000..3499 of the simulator (lockstep: one per loop tick).
+    // NaN for sensor periods 3000..102999 of the simulator (lockstep: one per loop tick; the
+    // loop runs some 100 periods per ms, so the window is long enough to ask `reset` in it).
     let mut d = start(&Options {
         own_sim: true,
-        sim_faults: vec!["nan@3000+500".into()],
+        sim_faults: vec!["nan@3000+100000".into()],
         ..Options::default()
     });
     ok(&d, &["arm"]);
@@ -94,12 +83,13 @@ fn a_nan_sample_trips_within_two_periods_and_reset_waits_for_it_to_clear() {
     assert!(safe <= tick + 2, "safe state at {safe}, trip at {tick}");
     assert!(refused(&d, &["arm"]).contains("reset"));
     // While the NaN lasts, reset is refused naming the cause; afterwards it works.
-    let now = s["heartbeat"].as_u64().unwrap();
-    if now < 3450 {
-        let why = refused(&d, &["reset"]);
-        assert!(why.contains("persists"), "{why}");
-    }
-    d.wait_heartbeat_past(3600);
+    let why = refused(&d, &["reset"]);
+    assert!(why.contains("persists"), "{why}");
+    assert!(
+        d.status()["heartbeat"].as_u64().unwrap() < 103_000,
+        "the NaN window ended before the refused reset was checked"
+    );
+    d.wait_heartbeat_past(103_100);
     ok(&d, &["reset"]);
     ok(&d, &["arm"]);
     ok(&d, &["shutdown"]);

@@ -290,6 +290,19 @@ pub fn as_user(cmd: &mut Command, uid: u32, gid: u32, groups: &[u32]) {
     }
 }
 
+/// `ehactl ARGS` against `d`, which must succeed; its standard output.
+pub fn ok(d: &Daemon, args: &[&str]) -> String {
+    let o = d.ehactl(args);
+    assert!(
+        o.status.success(),
+        "ehactl {args:?} failed ({}): {}\n--- daemon log ---\n{}",
+        o.status,
+        stderr(&o),
+        d.log_text()
+    );
+    stdout(&o)
+}
+
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
