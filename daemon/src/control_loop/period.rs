@@ -131,13 +131,18 @@ pub(super) fn run_periods<R: Rig>(
             // rest, so no bumpless initialisation (and the run is the same as before).
             let _ = st.supervisor.arm(k);
         }
-        // While the rig is not driven the reference follows the piston, so that arming
-        // starts from where it is.
-        if !st.supervisor.applies_command()
-            && st.last_position.is_finite()
-            && let Some(old) = st.reference.hold(st.last_position)
-        {
-            retire(parts, st, old);
+        // While the rig is not driven (from the period after it stopped being armed) the
+        // reference holds where the piston is, so that arming starts from there; without a
+        // valid position it holds its own current value.
+        if !st.supervisor.applies_command() {
+            let hold = if st.last_position.is_finite() {
+                st.last_position
+            } else {
+                st.reference.at(k).r
+            };
+            if let Some(old) = st.reference.hold(hold) {
+                retire(parts, st, old);
+            }
         }
         take_requests(parts, st, k);
         let switched = switch_due(k, parts, &mut st.next_scheduled, &mut st.stats);
@@ -205,18 +210,6 @@ pub(super) fn run_periods<R: Rig>(
             }
         }
         let u_written = st.u_prev;
-
-        // Left the armed state this period: hold where the piston is.
-        if was_armed && !st.supervisor.applies_command() {
-            let hold = if st.last_position.is_finite() {
-                st.last_position
-            } else {
-                reference.r
-            };
-            if let Some(old) = st.reference.hold(hold) {
-                retire(parts, st, old);
-            }
-        }
 
         let (x_true, v_true, p1, p2) = match truth {
             Some(tr) => (tr.x, tr.v, tr.p1, tr.p2),
