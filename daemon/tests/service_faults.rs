@@ -74,8 +74,14 @@ fn drive_until_trip(
         .unwrap();
     api.arm().unwrap();
     api.set_reference(reference).unwrap();
+    // `arm` succeeded above; a reference the pump cannot follow may trip within a few lockstep
+    // periods, i.e. before this status is read, so the lifecycle here is armed or already fault.
     let started = api.status();
-    assert_eq!(started.lifecycle, Lifecycle::Armed);
+    assert!(
+        matches!(started.lifecycle, Lifecycle::Armed | Lifecycle::Fault),
+        "{:?}",
+        started.lifecycle
+    );
     if let Some(t) = must_arm_before
         && started.tick + 50 >= t
     {
