@@ -256,6 +256,29 @@ fn gains_difference(a: &toml::Value, b: &toml::Value) -> f64 {
     }
 }
 
+/// What a fresh synthesis must reproduce of a shipped file (issue 9: reproducibility is about
+/// verified properties, not bits). The CCL, the nonsmooth search and the LMI feasibility
+/// problems have many answers, and on another CPU's BLAS kernels the solver may stop at
+/// another one; what a user relies on is the verified figure.
+#[derive(Debug, Clone, Copy)]
+enum Reproduce {
+    /// A unique answer (Ziegler-Nichols by eigenvalues, the DARE, the thesis's fixed surface):
+    /// the gains themselves, to 1e-6.
+    Exactly,
+    /// A verified norm within 1 % of (or below) the shipped one, and stabilising.
+    Norm,
+    /// Stabilising sliding dynamics, robustly, and inside the radius the method was asked for.
+    SlidingRadius,
+}
+
+fn reproduce(method: Method) -> Reproduce {
+    match method {
+        Method::ZnPi | Method::ZnPid | Method::RsmcThesis | Method::SmcLqr => Reproduce::Exactly,
+        Method::HinfNonsmooth | Method::HinfCcl | Method::H2 => Reproduce::Norm,
+        Method::RsmcTheorem1 | Method::RsmcDecay => Reproduce::SlidingRadius,
+    }
+}
+
 #[test]
 fn shipped_gains_are_what_the_tool_writes_for_the_shipped_configs() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/shipped/gains");
@@ -266,25 +289,48 @@ fn shipped_gains_are_what_the_tool_writes_for_the_shipped_configs() {
     for (target, name) in targets {
         for method in target.methods() {
             let path = dir.join(format!("{name}-{}.toml", method.name()));
+            let at = path.display();
             let shipped = GainsFile::load(&path)
                 .unwrap_or_else(|e| panic!("{e} (run scripts/synth-shipped)"));
             let fresh = synthesise(&target, *method, &Options::default())
                 .unwrap()
                 .file;
-            assert_eq!(
-                shipped.meta.plant_hash,
-                fresh.meta.plant_hash,
-                "{}",
-                path.display()
-            );
+            assert_eq!(shipped.meta.plant_hash, fresh.meta.plant_hash, "{at}");
             assert_eq!(shipped.meta.method, fresh.meta.method);
-            let to_value = |g: &Gains| toml::Value::try_from(g).unwrap();
-            let diff = gains_difference(&to_value(&shipped.gains), &to_value(&fresh.gains));
-            assert!(
-                diff < 1e-6,
-                "{}: gains differ by {diff:e} from a fresh synthesis (run scripts/synth-shipped)",
-                path.display()
-            );
+            let (s, f) = (&shipped.meta.verified, &fresh.meta.verified);
+            match reproduce(*method) {
+                Reproduce::Exactly => {
+                    let to_value = |g: &Gains| toml::Value::try_from(g).unwrap();
+                    let diff = gains_difference(&to_value(&shipped.gains), &to_value(&fresh.gains));
+                    assert!(
+                        diff < 1e-6,
+                        "{at}: gains differ by {diff:e} from a fresh synthesis (run scripts/synth-shipped)"
+                    );
+                }
+                Reproduce::Norm => {
+                    let norm = |v: &eha_config::Verified| v.hinf_norm.or(v.h2_norm).unwrap();
+                    assert!(
+                        norm(f) <= 1.01 * norm(s),
+                        "{at}: fresh verified norm {} vs shipped {}",
+                        norm(f),
+                        norm(s)
+                    );
+                    assert!(f.spectral_radius.unwrap() < 1.0, "{at}: {f:?}");
+                }
+                Reproduce::SlidingRadius => {
+                    let required = shipped
+                        .meta
+                        .weights
+                        .get("radius")
+                        .and_then(|r| r.as_float())
+                        .unwrap_or(1.0);
+                    let robust = f.robust_spectral_radius.unwrap();
+                    assert!(
+                        f.spectral_radius.unwrap() <= robust && robust <= required.min(1.0),
+                        "{at}: fresh {f:?}, required radius {required}"
+                    );
+                }
+            }
         }
     }
     // ehad loads them: the hash matches the shipped rig configuration.

@@ -33,12 +33,14 @@
 use eha_control::analysis::GeneralisedPlant;
 use nalgebra::DMatrix;
 
-use crate::lmi::{Expr, LmiError, Mat, Objective, Problem, Sym, SymBlocks};
+use crate::lmi::{Expr, LmiError, Mat, Objective, Problem, Scalar, Sym, SymBlocks};
 
 /// Names of the constraints, as they appear in errors.
 pub const LMI_B6: &str = "(B.6) W > C1 G (G + G' - P)^-1 G' C1'";
 pub const LMI_B7: &str = "(B.7) extended discrete Lyapunov inequality";
 pub const EQ_B8: &str = "(B.8) D11 + D12 R D21 = 0";
+pub const BOUND_B6: &str = "certificate bound (B.6) <= kappa I";
+pub const BOUND_B7: &str = "certificate bound (B.7) <= kappa I";
 
 /// The decision variables of (B.5)-(B.8).
 #[derive(Debug, Clone, Copy)]
@@ -54,6 +56,8 @@ pub struct H2Variables {
     pub l: Mat,
     pub f: Mat,
     pub r: Mat,
+    /// The centring margin `t` (only in the centred problem, see [`build`]).
+    pub margin: Option<Scalar>,
 }
 
 /// The problem (B.5)-(B.8) on `plant`; the equality (B.8) only when `with_b8` (when D12 or
@@ -65,11 +69,27 @@ pub struct H2Variables {
 /// H2 norm of `(Acl / radius, Bcl, Ccl)`, whose impulse response `Ccl (Acl/radius)^(k-1) Bcl`
 /// is the true one times `radius^-(k-1) >= 1`: still an upper bound on the true norm, and the
 /// reconstruction is unchanged. `radius = 1` is (B.7) as printed.
+///
+/// `bound = Some(kappa)` adds `(B.6) <= kappa I` and `(B.7) <= kappa I`: every block of the
+/// certificate, and so every variable, is bounded. Without it the infimum of (B.5) is
+/// approached with Y, H growing without bound (the singular problem, all D = 0 on the
+/// measurement side), the solver's iterates drift along that direction, and where they stop
+/// depends on rounding: on one CPU's BLAS kernels clarabel reported `Solved` at an H2 bound
+/// 40 % below the true infimum (a point the eigenvalue check then rejected), on another
+/// `InsufficientProgress`. With the data scaled to order one ([`PlantScaling`](super::PlantScaling))
+/// `kappa = 1e3` leaves the optimum within 1 % of the unbounded infimum for the shipped plants
+/// and makes the located optimum agree to 1e-3 across kernels.
+///
+/// `centred`: the problem gets a scalar margin `t` with (B.6) `>= t I` and (B.7) `>= t I`
+/// in place of `> 0`, and no objective; [`solve`](super::solve) maximises `t` under a bound
+/// on `trace(W)`. (B.7)'s constant block `I` keeps `t <= 1`.
 #[allow(non_snake_case)]
 pub fn build(
     plant: &GeneralisedPlant,
     with_b8: bool,
     radius: f64,
+    bound: Option<f64>,
+    centred: bool,
 ) -> Result<(Problem, H2Variables), LmiError> {
     let n = plant.states();
     let (nu, ny, nz) = (
@@ -95,6 +115,16 @@ pub fn build(
         l: pb.mat("L", nu, n),
         f: pb.mat("F", n, ny),
         r: pb.mat("R", nu, ny),
+        margin: None,
+    };
+    let v = H2Variables {
+        margin: centred.then(|| pb.scalar("t")),
+        ..v
+    };
+    // A diagonal block of size k, less t I_k in the centred problem.
+    let diag = |e: Expr, k: usize| match v.margin {
+        Some(t) => e - t.eye(k),
+        None => e,
     };
     let I = DMatrix::<f64>::identity(n, n);
     let xx_p = v.x.expr().he() - v.p; // X + X' - P
@@ -103,13 +133,16 @@ pub fn build(
 
     // (B.6)
     let b6 = SymBlocks::new(3)
-        .set(0, 0, v.w)
+        .set(0, 0, diag(v.w.expr(), nz))
         .set(0, 1, C1 * v.x + D12 * v.l)
         .set(0, 2, C1 + D12 * v.r * C2)
-        .set(1, 1, xx_p.clone())
+        .set(1, 1, diag(xx_p.clone(), n))
         .set(1, 2, s_j.clone())
-        .set(2, 2, yy_h.clone());
-    pb.gt0(LMI_B6, b6)?;
+        .set(2, 2, diag(yy_h.clone(), n));
+    if let Some(kappa) = bound {
+        add_bound(&mut pb, BOUND_B6, &b6, kappa)?;
+    }
+    add_lmi(&mut pb, LMI_B6, b6, centred)?;
 
     // (B.7), with Acl scaled by 1 / radius.
     let k = 1.0 / radius;
@@ -129,7 +162,20 @@ pub fn build(
         .set(3, 3, yy_h)
         .set(3, 4, Expr::zeros(n, nw))
         .set(4, 4, Expr::identity(nw));
-    pb.gt0(LMI_B7, b7)?;
+    if let Some(kappa) = bound {
+        add_bound(&mut pb, BOUND_B7, &b7, kappa)?;
+    }
+    let (b7, _) = b7.assemble(LMI_B7)?;
+    let size = b7.rows();
+    let b7 = match v.margin {
+        Some(t) => b7 - t.eye(size),
+        None => b7,
+    };
+    if centred {
+        pb.ge0(LMI_B7, b7)?;
+    } else {
+        pb.gt0(LMI_B7, b7)?;
+    }
 
     // (B.8)
     if with_b8 {
@@ -137,6 +183,26 @@ pub fn build(
     }
 
     // (B.5): minimise trace(W), the squared H2 bound.
-    pb.minimize(Objective::trace(v.w))?;
+    if !centred {
+        pb.minimize(Objective::trace(v.w))?;
+    }
     Ok((pb, v))
+}
+
+/// `M > 0`, or `M >= 0` when the margin is explicit.
+fn add_lmi(pb: &mut Problem, name: &str, m: SymBlocks, centred: bool) -> Result<(), LmiError> {
+    if centred {
+        pb.ge0(name, m)?;
+    } else {
+        pb.gt0(name, m)?;
+    }
+    Ok(())
+}
+
+/// `kappa I - M >= 0`.
+fn add_bound(pb: &mut Problem, name: &str, m: &SymBlocks, kappa: f64) -> Result<(), LmiError> {
+    let (m, _) = m.clone().assemble(name)?;
+    let k = m.rows();
+    pb.ge0(name, Expr::identity(k).scale(kappa) - m)?;
+    Ok(())
 }

@@ -58,8 +58,10 @@ use crate::lmi::{Solution, SolveStatus, SolverSettings};
 /// Settings of [`h2_model_reference`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct H2Settings {
-    /// The LMI solve. `accept_almost_solved` is honoured as given (default: true, because the
-    /// singular problem often ends there; the independent verification decides).
+    /// The LMI solve. `accept_almost_solved` and `accept_unconverged` are honoured as given
+    /// (default: both true, because the singular problem often ends there and where exactly
+    /// depends on the CPU's BLAS kernels; the eigenvalue check and the independent
+    /// verification decide, and the status is recorded).
     pub solver: SolverSettings,
     /// Scale the plant before solving ([`PlantScaling::balance`]); off only for diagnosis.
     pub balance: bool,
@@ -79,6 +81,77 @@ pub struct H2Settings {
     /// Relative slack of the check `h2_verified <= h2_bound (1 + bound_tolerance)`, for the
     /// solver's residuals and the strictness margins.
     pub bound_tolerance: f64,
+    /// Bound kappa on the certificate in the scaled coordinates, `(B.6), (B.7) <= kappa I`
+    /// (see [`lmis::build`]); `None` leaves the variables free (the printed problem).
+    pub certificate_bound: Option<f64>,
+    /// When the design with these settings fails (solver stop, check, reconstruction or
+    /// verification), try the other strategies of [`strategies`] before giving up; the
+    /// failures are kept in [`H2Design::retries`].
+    pub retry: bool,
+}
+
+/// Default [`H2Settings::certificate_bound`].
+pub const CERTIFICATE_BOUND: f64 = 1e3;
+
+/// One way to solve the problem: certificate bound and back-off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Strategy {
+    pub certificate_bound: Option<f64>,
+    pub back_off: Option<f64>,
+}
+
+impl std::fmt::Display for Strategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.certificate_bound {
+            Some(k) => write!(f, "certificate bound {k:e}")?,
+            None => write!(f, "no certificate bound")?,
+        }
+        match self.back_off {
+            Some(d) => write!(f, ", back-off {d}"),
+            None => write!(f, ", the optimum itself"),
+        }
+    }
+}
+
+/// A strategy that failed before the one that gave the design, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Retry {
+    pub strategy: Strategy,
+    pub error: String,
+}
+
+/// The strategies [`h2_model_reference`] tries, in order: the settings' own; then (with
+/// `retry`) the optimum itself instead of the back-off (for problems whose optimum is
+/// interior, the back-off's margin is thin), then a certificate bound ten times larger
+/// (in case the bound was active), with and without the back-off.
+pub fn strategies(settings: &H2Settings) -> Vec<Strategy> {
+    let own = Strategy {
+        certificate_bound: settings.certificate_bound,
+        back_off: settings.back_off,
+    };
+    let mut list = vec![own];
+    if settings.retry {
+        let wider = settings.certificate_bound.map(|k| 10.0 * k);
+        for s in [
+            Strategy {
+                back_off: None,
+                ..own
+            },
+            Strategy {
+                certificate_bound: wider,
+                ..own
+            },
+            Strategy {
+                certificate_bound: wider,
+                back_off: None,
+            },
+        ] {
+            if !list.contains(&s) {
+                list.push(s);
+            }
+        }
+    }
+    list
 }
 
 impl Default for H2Settings {
@@ -86,12 +159,15 @@ impl Default for H2Settings {
         Self {
             solver: SolverSettings {
                 accept_almost_solved: true,
+                accept_unconverged: true,
                 ..SolverSettings::default()
             },
             balance: true,
             decay_rate: None,
             back_off: Some(0.01),
             bound_tolerance: 1e-6,
+            certificate_bound: Some(CERTIFICATE_BOUND),
+            retry: true,
         }
     }
 }
@@ -114,6 +190,15 @@ impl H2Settings {
                 field: "back_off",
                 value: delta.to_string(),
                 accepted: "a finite relative back-off in (0, 1), or None",
+            });
+        }
+        if let Some(kappa) = self.certificate_bound
+            && !(kappa.is_finite() && kappa > 1.0)
+        {
+            return Err(SynthError::InvalidArgument {
+                field: "certificate_bound",
+                value: kappa.to_string(),
+                accepted: "a finite bound > 1 (the scaled data is of order one), or None",
             });
         }
         if let Some(sigma) = self.decay_rate
@@ -201,6 +286,10 @@ pub struct H2Design {
     pub coupling_condition: f64,
     /// The scaling the LMIs were solved under.
     pub scaling: PlantScaling,
+    /// The strategy that gave this design.
+    pub strategy: Strategy,
+    /// The strategies that failed before it (empty when the settings' own succeeded).
+    pub retries: Vec<Retry>,
     /// Wall time of the whole design (checks, scaling, solve, reconstruction, verification).
     pub design_time: Duration,
 }
@@ -218,7 +307,9 @@ impl H2Design {
 }
 
 /// The H2-optimal full-order output-feedback controller of `plant` by (B.5)-(B.8), verified
-/// independently (see the module documentation).
+/// independently (see the module documentation). With `settings.retry` the other
+/// [`strategies`] are tried when the first fails; if all fail, the first one's error is
+/// returned (the settings as given).
 pub fn h2_model_reference(
     plant: &GeneralisedPlant,
     settings: &H2Settings,
@@ -234,45 +325,101 @@ pub fn h2_model_reference(
     };
     let scaled = scaling.apply(plant)?;
     structure::check_stabilisable_detectable(&scaled)?;
-
-    let radius = settings.pole_radius(plant.ts());
-    let (problem, vars) = lmis::build(&scaled, with_b8, radius)?;
-    let solved = solve::solve(&problem, &vars, settings)?;
-    let record = SolverRecord::from(&solved.solution);
-    let k = reconstruct::controller(&scaled, &vars, &solved.solution)?;
-    let (ak, bk, ck, dk) = scaling.unscale_controller(k.ak, k.bk, k.ck, k.dk);
-    let to_norm = |trace: f64| trace.max(0.0).sqrt() * scaling.h2_factor();
-    let h2_bound = to_norm(solved.solution.objective);
-
-    let controller = OutputFeedbackController::new(ak, bk, ck, dk)?;
-    let verified = verify::verify(
+    let problem = Prepared {
         plant,
-        &controller,
-        &verify::Claims {
-            h2_bound,
-            lower_bound,
-            pole_radius: radius,
-            bound_tolerance: settings.bound_tolerance,
-            status: record.status,
-        },
-    )?;
-    Ok(H2Design {
-        ak: controller.ak().clone(),
-        bk: controller.bk().clone(),
-        ck: controller.ck().clone(),
-        dk: controller.dk().clone(),
-        h2_bound,
-        h2_optimum: to_norm(solved.optimum),
-        h2_verified: verified.h2_norm,
+        scaled: &scaled,
+        scaling: &scaling,
+        with_b8,
         lower_bound,
-        spectral_radius: verified.spectral_radius,
-        pole_radius: radius,
-        ts: plant.ts(),
-        solver: record,
-        optimum_solver: solved.optimum_record,
-        locate_attempts: solved.locate_attempts,
-        coupling_condition: k.coupling_condition,
-        scaling,
-        design_time: start.elapsed(),
-    })
+    };
+    let mut retries = Vec::new();
+    let mut first_error = None;
+    for strategy in strategies(settings) {
+        match problem.design(settings, strategy) {
+            Ok(mut d) => {
+                d.retries = retries;
+                d.design_time = start.elapsed();
+                return Ok(d);
+            }
+            // Bad input stays bad whatever the strategy.
+            Err(e @ SynthError::InvalidArgument { .. }) => return Err(e),
+            Err(e) => {
+                retries.push(Retry {
+                    strategy,
+                    error: e.to_string(),
+                });
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    Err(first_error.expect("strategies() holds the settings' own strategy"))
+}
+
+/// The plant, scaled and checked, ready for any strategy.
+struct Prepared<'a> {
+    plant: &'a GeneralisedPlant,
+    scaled: &'a GeneralisedPlant,
+    scaling: &'a PlantScaling,
+    with_b8: bool,
+    lower_bound: f64,
+}
+
+impl Prepared<'_> {
+    fn design(&self, settings: &H2Settings, strategy: Strategy) -> Result<H2Design, SynthError> {
+        let settings = H2Settings {
+            back_off: strategy.back_off,
+            certificate_bound: strategy.certificate_bound,
+            ..settings.clone()
+        };
+        let (scaled, scaling) = (self.scaled, self.scaling);
+        let radius = settings.pole_radius(self.plant.ts());
+        let kappa = settings.certificate_bound;
+        let (problem, plain_vars) = lmis::build(scaled, self.with_b8, radius, kappa, false)?;
+        let (centred, centred_vars) = lmis::build(scaled, self.with_b8, radius, kappa, true)?;
+        let solved = solve::solve(&problem, (&centred, &centred_vars), &settings)?;
+        let vars = if settings.back_off.is_some() {
+            centred_vars
+        } else {
+            plain_vars
+        };
+        let record = SolverRecord::from(&solved.solution);
+        let k = reconstruct::controller(scaled, &vars, &solved.solution)?;
+        let (ak, bk, ck, dk) = scaling.unscale_controller(k.ak, k.bk, k.ck, k.dk);
+        let to_norm = |trace: f64| trace.max(0.0).sqrt() * scaling.h2_factor();
+        let h2_bound = to_norm(solved.solution.objective);
+
+        let controller = OutputFeedbackController::new(ak, bk, ck, dk)?;
+        let verified = verify::verify(
+            self.plant,
+            &controller,
+            &verify::Claims {
+                h2_bound,
+                lower_bound: self.lower_bound,
+                pole_radius: radius,
+                bound_tolerance: settings.bound_tolerance,
+                status: record.status,
+            },
+        )?;
+        Ok(H2Design {
+            ak: controller.ak().clone(),
+            bk: controller.bk().clone(),
+            ck: controller.ck().clone(),
+            dk: controller.dk().clone(),
+            h2_bound,
+            h2_optimum: to_norm(solved.optimum),
+            h2_verified: verified.h2_norm,
+            lower_bound: self.lower_bound,
+            spectral_radius: verified.spectral_radius,
+            pole_radius: radius,
+            ts: self.plant.ts(),
+            solver: record,
+            optimum_solver: solved.optimum_record,
+            locate_attempts: solved.locate_attempts,
+            coupling_condition: k.coupling_condition,
+            scaling: scaling.clone(),
+            strategy,
+            retries: Vec::new(),
+            design_time: Default::default(),
+        })
+    }
 }

@@ -1,6 +1,6 @@
 //! The solve strategy: locate the optimum of (B.5), then (optionally) back off.
 
-use crate::lmi::{Expr, LmiError, Problem, Solution, SolverSettings};
+use crate::lmi::{Expr, LmiError, Objective, Problem, Solution, SolverSettings};
 
 use super::error::SynthError;
 use super::lmis::H2Variables;
@@ -37,11 +37,18 @@ pub struct LocateAttempt {
     pub failure: Option<LmiError>,
 }
 
-/// Minimises (B.5) on `problem`; with `settings.back_off = Some(delta)` re-solves the LMIs as a
-/// feasibility problem with `trace(W) <= (1 + delta) mu*` and returns that point instead.
+/// Minimises (B.5) on `problem`; with `settings.back_off = Some(delta)` solves the centred
+/// problem `centred` (see [`lmis::build`](super::lmis::build)) with `trace(W) <= (1 + delta)
+/// mu*`, maximising its margin, and returns that point instead.
+///
+/// Why the margin and not a bare feasibility problem: the feasible set is unbounded (X, Y,
+/// S... can grow along directions that keep the LMIs), so an interior-point solver without
+/// an objective wanders along them and where it stops depends on rounding, i.e. on the BLAS
+/// kernels of the machine. Maximising `t` has a bounded optimum (`t <= 1`) and gives a point
+/// whose every block is at least `t` inside its cone.
 pub fn solve(
     problem: &Problem,
-    vars: &H2Variables,
+    centred: (&Problem, &H2Variables),
     settings: &H2Settings,
 ) -> Result<Solved, SynthError> {
     let Some(delta) = settings.back_off else {
@@ -55,13 +62,19 @@ pub fn solve(
     };
     let (optimum_solution, locate_attempts) = locate(problem, &settings.solver, delta)?;
     let optimum = optimum_solution.objective;
+    let (centred, vars) = centred;
     let trace_w = vars.w.expr().trace();
-    let mut relaxed = problem.clone();
+    let mut relaxed = centred.clone();
     relaxed.nonneg(
         BACK_OFF,
         Expr::scalar((1.0 + delta) * optimum) - trace_w.clone(),
     )?;
-    relaxed.clear_objective();
+    let t = vars.margin.ok_or(SynthError::InvalidArgument {
+        field: "centred problem",
+        value: "without a margin variable".into(),
+        accepted: "the problem of lmis::build(.., centred = true)",
+    })?;
+    relaxed.maximize(Objective::scalar(t))?;
     let mut solution = relaxed.solve(&settings.solver)?;
     solution.objective = solution.eval(&trace_w)?[(0, 0)];
     Ok(Solved {

@@ -126,20 +126,72 @@ fn hpcs_at_3_ms_figures_and_tracking() {
 /// -0.0990 +/- 0.0690i) and its poles on the plant's ZOH zeros (scipy: -0.93815347,
 /// -0.10090601) and on the reference model's pole exp(-Ts) (its fourth pole and zero cancel
 /// each other). The cancelled integrator leaves a closed-loop pole next to z = 1 that w does
-/// not excite (fragile: no integral action left, a disturbance decays over hours), and the
-/// solver stops at reduced accuracy; the point is accepted only because the independent
-/// verification passes. A decay-rate requirement moves every pole inside `exp(-sigma Ts)` at
-/// almost no cost in H2 and tracking.
+/// not excite (fragile: no integral action left, a disturbance decays over hours). The
+/// optimum lies where `S - Y X` is singular: its condition number is above 1e9 on every
+/// BLAS kernel (1e10..3e12 measured), so whether the controller can be reconstructed from
+/// it at all depends on rounding; where it can, the cancellations are checked. A
+/// decay-rate requirement moves every pole inside `exp(-sigma Ts)` at almost no cost in H2
+/// and tracking, and the default back-off gives a well-conditioned point on every kernel.
 #[test]
 fn printed_optimum_is_fragile_and_a_decay_rate_fixes_it() {
+    let plant = generalised_zoh(TS_APPENDIX_B).unwrap();
+    let scaling = PlantScaling::balance(&plant);
+    let scaled = scaling.apply(&plant).unwrap();
+    let (problem, vars) = lmis::build(&scaled, false, 1.0, Some(CERTIFICATE_BOUND), false).unwrap();
+    let at_optimum = problem.solve(&H2Settings::default().solver).unwrap();
+    let (x, y, s) = (
+        at_optimum.value_mat(vars.x).unwrap(),
+        at_optimum.value_mat(vars.y).unwrap(),
+        at_optimum.value_mat(vars.s).unwrap(),
+    );
+    let sv = (&s - &y * &x).singular_values();
+    let coupling = sv.max() / sv.min();
+    assert!(coupling > 1e9, "cond(S - Y X) at the optimum: {coupling:e}");
+
+    // The printed problem: no certificate bound (under the bound the cancellations are only
+    // approximate, about 1e-3).
     let exact = H2Settings {
         back_off: None,
+        certificate_bound: None,
+        retry: false,
         ..H2Settings::default()
     };
-    let (plant, d) = design(TS_APPENDIX_B, &exact);
+    match h2_model_reference(&plant, &exact) {
+        Ok(d) => assert_inverts_the_plant(&plant, &d),
+        Err(SynthError::SingularCoupling {
+            sigma_min,
+            sigma_max,
+            ..
+        }) => assert!(sigma_max / sigma_min > 1e9),
+        Err(e) => panic!("{e:?}"),
+    }
+
+    let sigma = 0.5; // 1/s; the reference model's pole is at 1/s and cannot move
+    let damped = H2Settings {
+        decay_rate: Some(sigma),
+        ..H2Settings::default()
+    };
+    let (_, e) = design(TS_APPENDIX_B, &damped);
+    let radius = (-sigma * TS_APPENDIX_B).exp();
+    assert!(e.spectral_radius <= radius && e.pole_radius == radius);
+    let h2_optimum = at_optimum.objective.sqrt() * scaling.h2_factor();
+    assert!(
+        e.h2_verified < 1.02 * h2_optimum,
+        "{} vs {h2_optimum}",
+        e.h2_verified
+    );
+    let trace = simulate_test_input(&plant, &e.controller().unwrap(), RUN).unwrap();
+    assert!(trace.relative_tracking_error() < 0.04);
+    // Every pole inside 0.985: 2000 samples (60 s) hold the whole impulse response.
+    let cl = closed_loop(&plant, &e.controller().unwrap()).unwrap();
+    assert_h2_agrees(&cl, e.h2_verified, 2_000, 1e-12);
+}
+
+/// The optimum's structure (see `printed_optimum_is_fragile_and_a_decay_rate_fixes_it`).
+fn assert_inverts_the_plant(plant: &GeneralisedPlant, d: &H2Design) {
     assert!(matches!(
         d.solver.status,
-        SolveStatus::Solved | SolveStatus::AlmostSolved
+        SolveStatus::Solved | SolveStatus::AlmostSolved | SolveStatus::InsufficientProgress
     ));
     assert!(d.spectral_radius > 0.9999, "{}", d.spectral_radius);
     assert!(d.h2_bound >= d.h2_verified && d.h2_verified >= d.lower_bound);
@@ -161,21 +213,6 @@ fn printed_optimum_is_fragile_and_a_decay_rate_fixes_it() {
             "{z} not a controller pole: {poles_k:?}"
         );
     }
-
-    let sigma = 0.5; // 1/s; the reference model's pole is at 1/s and cannot move
-    let damped = H2Settings {
-        decay_rate: Some(sigma),
-        ..H2Settings::default()
-    };
-    let (_, e) = design(TS_APPENDIX_B, &damped);
-    let radius = (-sigma * TS_APPENDIX_B).exp();
-    assert!(e.spectral_radius <= radius && e.pole_radius == radius);
-    assert!(e.h2_verified < 1.02 * d.h2_verified);
-    let trace = simulate_test_input(&plant, &e.controller().unwrap(), RUN).unwrap();
-    assert!(trace.relative_tracking_error() < 0.04);
-    // Every pole inside 0.985: 2000 samples (60 s) hold the whole impulse response.
-    let cl = closed_loop(&plant, &e.controller().unwrap()).unwrap();
-    assert_h2_agrees(&cl, e.h2_verified, 2_000, 1e-12);
 }
 
 /// A decay rate beyond the reference model's pole (1/s) cannot be met: a typed error from
@@ -231,7 +268,7 @@ fn unstabilisable_and_undetectable_plants_are_typed_errors() {
     let scaled = PlantScaling::balance(&unstable_reference)
         .apply(&unstable_reference)
         .unwrap();
-    let (problem, _) = lmis::build(&scaled, false, 1.0).unwrap();
+    let (problem, _) = lmis::build(&scaled, false, 1.0, Some(CERTIFICATE_BOUND), false).unwrap();
     assert!(matches!(
         problem.solve(&H2Settings::default().solver),
         Err(LmiError::Infeasible { .. })

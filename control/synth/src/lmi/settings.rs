@@ -26,6 +26,13 @@ pub struct SolverSettings {
     pub verify_tol: f64,
     /// Accept clarabel's `AlmostSolved` (reduced accuracy) when the independent check passes.
     pub accept_almost_solved: bool,
+    /// Accept a point where clarabel stopped short (`InsufficientProgress`, `MaxIterations`,
+    /// `MaxTime`, `NumericalError`) when it is finite and the independent check passes. The
+    /// status is kept in the [`Solution`](super::Solution): the point is feasible (checked)
+    /// but its objective may be above the optimum. Where clarabel stops on such nearly
+    /// singular problems depends on rounding, i.e. on the BLAS kernels of the CPU; the check
+    /// does not.
+    pub accept_unconverged: bool,
     /// Wall-clock limit of one solve.
     pub time_limit: Option<Duration>,
     /// Let clarabel print its iteration log to stdout.
@@ -40,6 +47,7 @@ impl Default for SolverSettings {
             strict_margin: 1e-9,
             verify_tol: 1e-6,
             accept_almost_solved: false,
+            accept_unconverged: false,
             time_limit: None,
             verbose: false,
         }

@@ -217,6 +217,36 @@ impl Problem {
         match status {
             SolveStatus::Solved => {}
             SolveStatus::AlmostSolved if settings.accept_almost_solved => {}
+            SolveStatus::InsufficientProgress
+            | SolveStatus::MaxIterations
+            | SolveStatus::MaxTime
+            | SolveStatus::NumericalError
+                if settings.accept_unconverged && out.x.iter().all(|v| v.is_finite()) =>
+            {
+                // Accepted only if the check below passes; otherwise the stop is reported.
+                return match self.verify(&out.x, settings) {
+                    Ok(checks) => Ok(Solution {
+                        objective: self.objective.eval(&out.x),
+                        worst_violation: worst(&checks),
+                        vars: self.vars.clone(),
+                        x: out.x.clone(),
+                        status,
+                        iterations: stats.0,
+                        r_prim: stats.1,
+                        r_dual: stats.2,
+                        solver_time: Duration::from_secs_f64(out.solve_time.max(0.0)),
+                        total_time: start.elapsed(),
+                        checks,
+                    }),
+                    Err(_) => Err(LmiError::Inaccurate {
+                        problem: self.name().to_owned(),
+                        status,
+                        iterations: stats.0,
+                        r_prim: stats.1,
+                        r_dual: stats.2,
+                    }),
+                };
+            }
             SolveStatus::PrimalInfeasible | SolveStatus::AlmostPrimalInfeasible => {
                 return Err(LmiError::Infeasible {
                     problem: self.name().to_owned(),

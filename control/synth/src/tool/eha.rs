@@ -108,8 +108,11 @@ pub(crate) fn synthesise(
                 EhaH2Plant::matched_to_pump(&p, options.reference_step, ts).map_err(|e| err(&e))?;
             let plant = eha_generalised_zoh(&p, &spec).map_err(|e| err(&e))?;
             let decay = options.decay_rate.unwrap_or(EHA_H2_DECAY_RATE);
+            // The EHA optimum is interior under the certificate bound (cond(S - Y X) about
+            // 5e4), so no back-off: its centring margin is thin at 1 ms (see h2::solve).
             let settings = H2Settings {
                 decay_rate: Some(decay),
+                back_off: None,
                 ..H2Settings::default()
             };
             let d = h2_model_reference(&plant, &settings).map_err(|e| err(&e))?;
@@ -118,7 +121,8 @@ pub(crate) fn synthesise(
                 ("reference_bandwidth", spec.reference_bandwidth.into()),
                 ("control_weight", spec.control_weight.into()),
                 ("decay_rate", decay.into()),
-                ("back_off", 0.01.into()),
+                ("strategy", d.strategy.to_string().into()),
+                ("strategies_failed", (d.retries.len() as i64).into()),
             ]);
             let s = &d.solver;
             let verified = Verified {

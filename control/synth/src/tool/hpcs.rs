@@ -34,7 +34,10 @@ pub(crate) fn synthesise(
     let trace = simulate_test_input(&plant, &d.controller().map_err(|e| err(&e))?, 6.0)
         .map_err(|e| err(&e))?;
     let h2 = super::eha::h2_gains(&plant, &d).map_err(|e| err(&e))?;
-    let mut weights = table([("back_off", 0.01.into())]);
+    let mut weights = table([
+        ("strategy", d.strategy.to_string().into()),
+        ("strategies_failed", (d.retries.len() as i64).into()),
+    ]);
     if let Some(sigma) = options.decay_rate {
         weights.insert("decay_rate".into(), sigma.into());
     }
