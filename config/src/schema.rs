@@ -363,8 +363,9 @@ pub struct RunConfig {
 
 /// The Unix-socket control plane. Requests that move the rig are accepted only from members
 /// of `operator_group` (and root); `status`, `stats` and `watch` also from `viewer_group`.
+/// Keys left out take the defaults below.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct ControlConfig {
     /// Socket path (the systemd unit's RuntimeDirectory makes /run/eha).
     pub socket: String,
@@ -373,6 +374,20 @@ pub struct ControlConfig {
     pub viewer_group: String,
     /// Longest request line accepted [bytes].
     pub max_request_bytes: usize,
+    /// Absolute directories `reference set csv` may read from (files beneath them, symlinks
+    /// only if they stay beneath them).
+    pub reference_dirs: Vec<String>,
+    /// Absolute directories `controller set --gains` may read from (the same rules).
+    pub gains_dirs: Vec<String>,
+    /// Largest reference or gains file read for a request [bytes].
+    pub max_file_bytes: u64,
+    /// A request gives up on reading its file after this long [ms].
+    pub file_timeout_ms: u64,
+    /// A connection without a request for this long is closed [s] (a `watch` is not idle).
+    pub idle_timeout_s: u64,
+    /// The user the daemon runs as (besides root): `ehactl` trusts a server running as root,
+    /// as this user or as the invoking user, and no other.
+    pub service_user: String,
 }
 
 impl Default for ControlConfig {
@@ -382,6 +397,12 @@ impl Default for ControlConfig {
             operator_group: "eha-operator".into(),
             viewer_group: "eha-viewer".into(),
             max_request_bytes: 4096,
+            reference_dirs: vec!["/var/lib/eha/references".into()],
+            gains_dirs: vec!["/etc/eha/gains".into(), "/var/lib/eha/gains".into()],
+            max_file_bytes: 16 << 20,
+            file_timeout_ms: 2000,
+            idle_timeout_s: 300,
+            service_user: "eha".into(),
         }
     }
 }

@@ -113,3 +113,60 @@ fn measurement_variance_defaults_to_quantisation() {
     let c = Config::embedded_default();
     assert!((c.measurement_variance() - 1e-14 / 12.0).abs() < 1e-20);
 }
+
+#[test]
+fn control_file_settings_are_checked_and_default_when_left_out() {
+    let cases: [(&str, toml::Value, &str); 6] = [
+        ("control.max_file_bytes", 0.into(), "0"),
+        ("control.file_timeout_ms", 0.into(), "0"),
+        ("control.idle_timeout_s", 0.into(), "0"),
+        ("control.service_user", "".into(), "\"\""),
+        (
+            "control.gains_dirs",
+            toml::Value::Array(vec!["gains".into()]),
+            "\"gains\"",
+        ),
+        (
+            "control.reference_dirs",
+            toml::Value::Array(vec!["/srv/../etc".into()]),
+            "\"/srv/../etc\"",
+        ),
+    ];
+    for (field, v, shown) in cases {
+        let e = set(field, v).unwrap_err();
+        let msg = e.to_string();
+        assert!(e.field().is_some_and(|f| f.starts_with(field)), "{msg}");
+        assert!(msg.contains(&format!("= {shown}: expected")), "{msg}");
+    }
+    // A [control] table with only the socket takes the defaults for the rest.
+    let c = with(|t| {
+        let control = section(t, "control");
+        control.retain(|k, _| k == "socket");
+    })
+    .unwrap();
+    assert_eq!(c.control.gains_dirs, ControlConfig::default().gains_dirs);
+    assert_eq!(c.control.max_file_bytes, 16 << 20);
+}
+
+#[test]
+fn every_sine_frequency_the_rig_cannot_follow_is_refused() {
+    let sine = |amplitude: f64, freq: f64| {
+        with(|t| {
+            let r = section(t, "reference");
+            r.clear();
+            r.insert("kind".into(), "sine".into());
+            r.insert("amplitude".into(), amplitude.into());
+            r.insert("freq_hz".into(), freq.into());
+        })
+    };
+    sine(0.005, 1.0).unwrap();
+    // 1e308 Hz (a NaN reference before), 499.9 Hz (+/-10 V before), Nyquist itself.
+    for f in [1e308, 499.9, 500.0, f64::INFINITY, 0.0, -1.0] {
+        let e = sine(0.001, f).unwrap_err();
+        assert_eq!(e.field(), Some("reference.freq_hz"), "{e}");
+        assert!(e.to_string().contains("below Nyquist (500 Hz)"), "{e}");
+    }
+    // 1 mm at 30 Hz is 0.19 m/s peak: faster than the piston (0.137 m/s).
+    let e = sine(0.001, 30.0).unwrap_err();
+    assert!(e.to_string().contains("m/s"), "{e}");
+}

@@ -395,7 +395,9 @@ impl Config {
                 }
             }
             ReferenceConfig::QuasiStep { steps, ramp } => {
-                positive("reference.ramp", *ramp)?;
+                if !(ramp.is_finite() && *ramp > 0.0 && *ramp <= 3600.0) {
+                    return Err(bad("reference.ramp", ramp, "a ramp time in (0, 3600] s"));
+                }
                 if steps.is_empty() || steps.len() > 256 {
                     return Err(bad(
                         "reference.steps",
@@ -405,11 +407,11 @@ impl Config {
                 }
                 let mut last = f64::NEG_INFINITY;
                 for (i, [t, level]) in steps.iter().enumerate() {
-                    if !(t.is_finite() && *t >= 0.0 && *t > last) {
+                    if !(t.is_finite() && *t >= 0.0 && *t <= 1e7 && *t > last) {
                         return Err(bad(
                             format!("reference.steps[{i}][0]"),
                             t,
-                            "a finite time >= 0, increasing from step to step",
+                            "a time in [0, 1e7] s, increasing from step to step",
                         ));
                     }
                     if !(level.is_finite() && level.abs() < half) {
@@ -431,7 +433,22 @@ impl Config {
                         format!("a number > 0 with 2 * amplitude inside the half stroke {half} m"),
                     ));
                 }
-                positive("reference.freq_hz", *freq_hz)?;
+                // Below Nyquist (the loop cannot sample more), and no faster than the pump
+                // can move the piston: the peak speed of A (1 - cos 2 pi f t) is 2 pi f A.
+                let nyquist = 0.5 * self.control_loop.rate_hz;
+                let v_max = self.eha_params().max_speed();
+                let f_speed = v_max / (2.0 * std::f64::consts::PI * amplitude);
+                let f_max = nyquist.min(f_speed);
+                if !(freq_hz.is_finite() && *freq_hz > 0.0 && *freq_hz < f_max) {
+                    return Err(bad(
+                        "reference.freq_hz",
+                        freq_hz,
+                        format!(
+                            "a frequency in (0, {f_max:.4}) Hz: below Nyquist ({nyquist} Hz) and \
+                             with the peak speed 2 pi f amplitude below the piston's {v_max:.4} m/s"
+                        ),
+                    ));
+                }
             }
             ReferenceConfig::Csv { path } => {
                 if path.is_empty() {
@@ -486,7 +503,13 @@ impl Config {
                         "0 to 100000 settling periods per frequency",
                     ));
                 }
-                non_negative("reference.settle_s", *settle_s)?;
+                if !(settle_s.is_finite() && *settle_s >= 0.0 && *settle_s <= 3600.0) {
+                    return Err(bad(
+                        "reference.settle_s",
+                        settle_s,
+                        "a settling time in [0, 3600] s",
+                    ));
+                }
             }
             ReferenceConfig::Chirp {
                 amplitude,
@@ -526,6 +549,68 @@ impl Config {
                     ));
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// The directories and limits of the files a request may name.
+    fn validate_control_files(&self) -> Result<(), Violation> {
+        let c = &self.control;
+        for (field, dirs) in [
+            ("control.reference_dirs", &c.reference_dirs),
+            ("control.gains_dirs", &c.gains_dirs),
+        ] {
+            if dirs.len() > 16 {
+                return Err(bad(
+                    field,
+                    format!("{} directories", dirs.len()),
+                    "0 to 16 directories",
+                ));
+            }
+            for (i, d) in dirs.iter().enumerate() {
+                let p = std::path::Path::new(d);
+                let lexical = p.components().all(|c| {
+                    matches!(
+                        c,
+                        std::path::Component::RootDir | std::path::Component::Normal(_)
+                    )
+                });
+                if !p.is_absolute() || !lexical || p.parent().is_none() {
+                    return Err(bad(
+                        format!("{field}[{i}]"),
+                        format!("{d:?}"),
+                        "an absolute directory path without `.` or `..`, not `/`",
+                    ));
+                }
+            }
+        }
+        if !(1024..=1 << 30).contains(&c.max_file_bytes) {
+            return Err(bad(
+                "control.max_file_bytes",
+                c.max_file_bytes,
+                "1024 to 1073741824 bytes",
+            ));
+        }
+        if !(10..=600_000).contains(&c.file_timeout_ms) {
+            return Err(bad(
+                "control.file_timeout_ms",
+                c.file_timeout_ms,
+                "10 to 600000 ms",
+            ));
+        }
+        if !(1..=86_400).contains(&c.idle_timeout_s) {
+            return Err(bad(
+                "control.idle_timeout_s",
+                c.idle_timeout_s,
+                "1 to 86400 s",
+            ));
+        }
+        if c.service_user.is_empty() || c.service_user.contains(char::is_whitespace) {
+            return Err(bad(
+                "control.service_user",
+                format!("{:?}", c.service_user),
+                "a user name or numeric uid",
+            ));
         }
         Ok(())
     }
@@ -583,6 +668,7 @@ impl Config {
                 "64 to 1048576 bytes",
             ));
         }
+        self.validate_control_files()?;
         let rec = &self.recording;
         if rec.dir.is_empty() {
             return Err(bad("recording.dir", "\"\"", "a directory path"));

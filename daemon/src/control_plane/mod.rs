@@ -7,6 +7,7 @@ pub mod access;
 pub mod client;
 pub mod protocol;
 pub mod server;
+mod strict_json;
 
 pub use access::{Peer, Policy, Role};
 pub use client::{Client, ClientError};

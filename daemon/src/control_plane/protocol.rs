@@ -8,7 +8,8 @@
 //! # Requests
 //! `{"v":1,"id":7,"cmd":"arm"}`: `v` (required) is the protocol version, 1; `id` (optional,
 //! non-negative integer) is echoed in the reply; `cmd` names the request; the other fields
-//! are the request's parameters. Unknown fields are refused.
+//! are the request's parameters. Unknown fields are refused, and so is a key that appears
+//! twice in an object (at any depth): `malformed`.
 //!
 //! | `cmd` | parameters | needs | `ok` of the reply |
 //! |---|---|---|---|
@@ -343,7 +344,7 @@ fn quote(value: &serde_json::Value) -> String {
 /// Parses one request line (without its newline). On error, the id is returned when it
 /// could be read, so that the error reply carries it.
 pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
-    let value: serde_json::Value = serde_json::from_slice(line).map_err(|e| {
+    let value: serde_json::Value = super::strict_json::from_slice(line).map_err(|e| {
         (
             None,
             ErrorBody::new(

@@ -381,6 +381,7 @@ fn config(socket: &Path, max: usize) -> ControlConfig {
         operator_group: "no-such-group-eha-op".into(),
         viewer_group: "no-such-group-eha-view".into(),
         max_request_bytes: max,
+        ..ControlConfig::default()
     }
 }
 
@@ -762,4 +763,15 @@ fn shutting_the_plane_down_closes_open_connections() {
     assert!(stream.is_err(), "still accepting after shutdown");
     let _ = stream.as_mut().map(|s| s.read_to_end(&mut rest));
     while let Ok(Some(_)) = c.read_line() {}
+}
+
+#[test]
+fn a_key_given_twice_is_refused_not_resolved() {
+    // serde_json keeps the last `cmd`: this would be an `arm`.
+    let (_, e) = err_of(r#"{"v":1,"cmd":"status","cmd":"arm"}"#);
+    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert!(e.message.contains("duplicate key `cmd`"), "{}", e.message);
+    let (_, e) =
+        err_of(r#"{"v":1,"cmd":"reference_set","reference":{"kind":"d4","scale":0.1,"scale":9}}"#);
+    assert_eq!(e.kind, ErrorKind::Malformed);
 }
