@@ -194,6 +194,7 @@ pub fn parts(config: &Config) -> Result<LoopParts, AssembleError> {
         schedule: Vec::new(),
         port: None,
         commands: None,
+        safety: None,
         board: None,
         heartbeat: None,
     })

@@ -17,6 +17,7 @@ pub mod bank;
 pub mod board;
 pub mod mailbox;
 mod period;
+pub mod safety;
 pub mod schedule;
 #[cfg(test)]
 mod switch_tests;
@@ -37,6 +38,7 @@ use crate::telemetry::TickRecord;
 pub use bank::{ControllerBank, ControllerId};
 pub use board::{Ack, AckResult, LoopStatus, StatusBoard};
 pub use mailbox::{Command, CommandHandle, CommandPort, ReferenceSlot, Request, SendError};
+pub use safety::{SafetyAck, SafetyLane};
 pub use schedule::{ScheduledSwitch, SwitchAt};
 pub use switching::{SwitchError, SwitchHandle, SwitchPort};
 
@@ -103,6 +105,8 @@ pub struct LoopParts {
     pub port: Option<SwitchPort>,
     /// Operator requests from another thread (see [`mailbox::channel`]).
     pub commands: Option<CommandPort>,
+    /// E-stop and disarm requests that do not queue (see [`safety`]).
+    pub safety: Option<Arc<SafetyLane>>,
     /// Where the loop publishes its status every period.
     pub board: Option<Arc<StatusBoard>>,
     /// Incremented at the end of every period.

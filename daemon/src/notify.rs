@@ -242,6 +242,18 @@ pub fn spawn_watchdog(
     heartbeat: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
 ) -> JoinHandle<()> {
+    spawn_watchdog_probed(notifier, heartbeat, stop, || Ok(()))
+}
+
+/// [`spawn_watchdog`], petting only while `probe` also succeeds (the control plane answers
+/// a `status` through its socket): a daemon whose loop runs but whose operators cannot reach
+/// it, not even for an e-stop, is as good as hung.
+pub fn spawn_watchdog_probed(
+    notifier: Notifier,
+    heartbeat: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    mut probe: impl FnMut() -> Result<(), String> + Send + 'static,
+) -> JoinHandle<()> {
     let body = move || {
         let Some(interval) = notifier.watchdog_interval() else {
             return;
@@ -249,8 +261,26 @@ pub fn spawn_watchdog(
         let half = interval / 2;
         let mut last = heartbeat.load(Ordering::Acquire);
         let mut stalled = false;
+        let mut deaf = false;
         while !sleep_or_stop(half, &stop) {
             let now = heartbeat.load(Ordering::Acquire);
+            let answered = probe();
+            if let Err(why) = &answered {
+                if !deaf {
+                    tracing::error!(
+                        "the control plane does not answer ({why}): not petting the watchdog \
+                         (systemd restarts the service after {interval:?})"
+                    );
+                    notifier.status("control plane not answering");
+                }
+                deaf = true;
+                last = now;
+                continue;
+            }
+            if deaf {
+                tracing::warn!("the control plane answers again");
+                deaf = false;
+            }
             if now != last {
                 notifier.watchdog();
                 if stalled {

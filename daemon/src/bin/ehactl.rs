@@ -30,6 +30,11 @@ struct Cli {
     /// Print the daemon's answer as JSON.
     #[arg(long, global = true)]
     json: bool,
+    /// The user the daemon runs as: answers are trusted only from a server running as root,
+    /// as this user or as yourself. Default: $EHA_SERVER_USER, else `[control] service_user`
+    /// of --config or the shipped configuration (eha). A name or a numeric uid.
+    #[arg(long, global = true, value_name = "USER")]
+    server_user: Option<String>,
     /// How long to wait for an answer [s].
     #[arg(long, global = true, value_name = "SECONDS", default_value_t = 10.0)]
     timeout: f64,
@@ -374,8 +379,53 @@ fn connect(cli: &Cli) -> Result<Client, Failure> {
         )));
     }
     let path = socket_path(cli)?;
-    Client::connect(&path, Some(Duration::from_secs_f64(cli.timeout)))
-        .map_err(|e| Failure::Unreachable(e.to_string()))
+    let client = Client::connect(&path, Some(Duration::from_secs_f64(cli.timeout)))
+        .map_err(|e| Failure::Unreachable(e.to_string()))?;
+    client
+        .require_server(&trusted_uids(cli)?)
+        .map_err(|e| Failure::Unreachable(e.to_string()))?;
+    Ok(client)
+}
+
+/// Root, the service user (when it exists here) and the invoking user.
+fn trusted_uids(cli: &Cli) -> Result<Vec<u32>, Failure> {
+    let user = match (&cli.server_user, std::env::var("EHA_SERVER_USER")) {
+        (Some(u), _) => u.clone(),
+        (None, Ok(u)) if !u.is_empty() => u,
+        _ => match &cli.config {
+            Some(path) => {
+                Config::load(path)
+                    .map_err(|e| Failure::Usage(e.to_string()))?
+                    .control
+                    .service_user
+            }
+            None => Config::embedded_default().control.service_user,
+        },
+    };
+    // SAFETY: geteuid has no preconditions.
+    let mut uids = vec![0, unsafe { libc::geteuid() }];
+    uids.extend(user.parse::<u32>().ok().or_else(|| user_uid(&user)));
+    Ok(uids)
+}
+
+/// The uid of a user name, from the user database.
+fn user_uid(name: &str) -> Option<u32> {
+    let cname = std::ffi::CString::new(name).ok()?;
+    // SAFETY: zeroed `passwd` is a valid out-parameter; the buffer outlives the call and
+    // `result` points into `pwd` only.
+    let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
+    let mut result: *mut libc::passwd = std::ptr::null_mut();
+    let mut buf = vec![0 as libc::c_char; 16 * 1024];
+    let rc = unsafe {
+        libc::getpwnam_r(
+            cname.as_ptr(),
+            &mut pwd,
+            buf.as_mut_ptr(),
+            buf.len(),
+            &mut result,
+        )
+    };
+    (rc == 0 && !result.is_null()).then_some(pwd.pw_uid)
 }
 
 fn watch(cli: &Cli, hz: f64, count: Option<u64>) -> Result<(), Failure> {

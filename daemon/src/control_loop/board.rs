@@ -60,6 +60,8 @@ pub struct LoopStatus {
     pub reference_id: u64,
     pub stats: LoopStats,
     pub ack: Ack,
+    /// Safety-lane requests carried out so far.
+    pub safety: super::safety::SafetyAck,
     /// False once the loop has ended.
     pub running: bool,
 }
@@ -82,13 +84,14 @@ impl Default for LoopStatus {
             reference_id: 0,
             stats: LoopStats::default(),
             ack: Ack::default(),
+            safety: super::safety::SafetyAck::default(),
             running: false,
         }
     }
 }
 
 /// Words of an encoded [`LoopStatus`].
-const WORDS: usize = 33;
+const WORDS: usize = 35;
 
 struct Enc {
     w: [u64; WORDS],
@@ -239,6 +242,8 @@ impl LoopStatus {
         }
         e.u(self.ack.id);
         e.u(ack_code(self.ack.result));
+        e.u(self.safety.estop);
+        e.u(self.safety.disarm);
         debug_assert_eq!(e.i, WORDS);
         e.w
     }
@@ -270,6 +275,10 @@ impl LoopStatus {
             id: d.u(),
             result: ack_from(d.u()),
         };
+        let safety = super::safety::SafetyAck {
+            estop: d.u(),
+            disarm: d.u(),
+        };
         LoopStatus {
             tick,
             t,
@@ -287,6 +296,7 @@ impl LoopStatus {
             reference_id,
             stats,
             ack,
+            safety,
         }
     }
 }
@@ -395,6 +405,10 @@ mod tests {
             ack: Ack {
                 id: 42,
                 result: AckResult::Refused(Refused::ConditionActive(TripReason::SensorStale)),
+            },
+            safety: crate::control_loop::SafetyAck {
+                estop: 3,
+                disarm: 4,
             },
             running: true,
         }

@@ -11,6 +11,7 @@ use eha_hal::{Error as _, Rig};
 
 use super::board::{Ack, AckResult, LoopStatus};
 use super::mailbox::{ReferenceSlot, Request};
+use super::safety::SafetyAck;
 use super::switching::SwitchRequest;
 use super::{HalCall, LoopFault, LoopParts, LoopSettings, LoopStats};
 use crate::rt;
@@ -33,6 +34,7 @@ pub(super) struct LoopState {
     last_position: f64,
     next_scheduled: usize,
     ack: Ack,
+    safety: SafetyAck,
     status: LoopStatus,
     /// A reference taken out of use with no port to send it out through (a run of `ehad`):
     /// kept, to be freed with the state after the loop.
@@ -53,6 +55,7 @@ impl LoopState {
             last_position: f64::NAN,
             next_scheduled: 0,
             ack: Ack::default(),
+            safety: SafetyAck::default(),
             status: LoopStatus::default(),
             retired: None,
         }
@@ -145,6 +148,7 @@ pub(super) fn run_periods<R: Rig>(
             }
         }
         take_requests(parts, st, k);
+        take_safety(parts, st, k);
         let switched = switch_due(k, parts, &mut st.next_scheduled, &mut st.stats);
         let armed_now = st.supervisor.applies_command() && !was_armed && !(s.auto_arm && k == 0);
 
@@ -317,6 +321,24 @@ fn take_requests(parts: &mut LoopParts, st: &mut LoopState, k: u64) {
     }
 }
 
+/// E-stop and disarm from the safety lane, after the mailbox: whatever was queued there, the
+/// safe request is the last word of this period.
+#[inline]
+fn take_safety(parts: &LoopParts, st: &mut LoopState, k: u64) {
+    let Some(lane) = &parts.safety else {
+        return;
+    };
+    let asked = lane.requested();
+    if asked.disarm > st.safety.disarm {
+        st.supervisor.disarm(k);
+        st.safety.disarm = asked.disarm;
+    }
+    if asked.estop > st.safety.estop {
+        st.supervisor.estop(k);
+        st.safety.estop = asked.estop;
+    }
+}
+
 /// The end-of-period snapshot on the board, and the heartbeat.
 #[inline]
 fn publish(parts: &LoopParts, st: &mut LoopState, k: u64, t: f64, y: f64, r: f64, u: f64) {
@@ -343,6 +365,7 @@ fn publish(parts: &LoopParts, st: &mut LoopState, k: u64, t: f64, y: f64, r: f64
         reference_id: st.reference.id(),
         stats: st.stats,
         ack: st.ack,
+        safety: st.safety,
         running: true,
     };
     board.publish(&st.status);

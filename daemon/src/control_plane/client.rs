@@ -22,6 +22,41 @@ pub enum ClientError {
     /// The daemon answered with an error.
     #[error("{0}")]
     Refused(ErrorBody),
+    /// Whoever serves the socket is not a user the daemon runs as: its answers mean nothing.
+    #[error(
+        "{path} is served by uid {uid}, not by root or the service user ({allowed}): not \
+         trusting it (is the socket in a directory other users can write?)"
+    )]
+    Untrusted {
+        path: String,
+        uid: u32,
+        allowed: String,
+    },
+}
+
+/// The uid of the process that serves a connected Unix socket (SO_PEERCRED).
+pub fn server_uid(stream: &UnixStream) -> std::io::Result<u32> {
+    use std::os::fd::AsRawFd;
+    let mut cred = libc::ucred {
+        pid: 0,
+        uid: 0,
+        gid: 0,
+    };
+    let mut len = std::mem::size_of::<libc::ucred>() as libc::socklen_t;
+    // SAFETY: `cred` is valid for `len` bytes; the kernel writes at most that.
+    let rc = unsafe {
+        libc::getsockopt(
+            stream.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_PEERCRED,
+            (&mut cred as *mut libc::ucred).cast(),
+            &mut len,
+        )
+    };
+    if rc != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(cred.uid)
 }
 
 /// One connection to the daemon.
@@ -56,6 +91,25 @@ impl Client {
         &self.path
     }
 
+    /// Refuses the connection unless the server runs as one of `allowed` (checked before
+    /// anything is sent, so that a fake server learns nothing and is believed in nothing).
+    pub fn require_server(&self, allowed: &[u32]) -> Result<u32, ClientError> {
+        let path = self.path.display().to_string();
+        let uid = server_uid(&self.writer).map_err(|e| ClientError::Io {
+            path: path.clone(),
+            message: format!("cannot read the server's credentials: {e}"),
+        })?;
+        if allowed.contains(&uid) {
+            return Ok(uid);
+        }
+        let allowed: Vec<String> = allowed.iter().map(|u| format!("uid {u}")).collect();
+        Err(ClientError::Untrusted {
+            path,
+            uid,
+            allowed: allowed.join(", "),
+        })
+    }
+
     fn io(&self, what: &str, e: std::io::Error) -> ClientError {
         let message = match e.kind() {
             std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => {
@@ -74,10 +128,27 @@ impl Client {
         let id = self.next_id;
         self.next_id += 1;
         let line = protocol::request_line(Some(id), command);
-        self.writer
-            .write_all(line.as_bytes())
-            .map_err(|e| self.io("sending the request", e))?;
+        if let Err(e) = self.writer.write_all(line.as_bytes()) {
+            return Err(self.refusal_before(e));
+        }
         Ok(id)
+    }
+
+    /// A write the server closed on: it may have said why first (`busy`); that beats
+    /// "Broken pipe".
+    fn refusal_before(&mut self, e: std::io::Error) -> ClientError {
+        let closed = matches!(
+            e.kind(),
+            std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset
+        );
+        if closed
+            && let Ok(Some(line)) = self.read_line()
+            && let Ok(reply) = protocol::parse_reply(line.trim_end())
+            && let Err(body) = reply.result
+        {
+            return ClientError::Refused(body);
+        }
+        self.io("sending the request", e)
     }
 
     /// Sends raw bytes (tests of the server's handling of bad input).

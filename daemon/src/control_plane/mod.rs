@@ -5,6 +5,8 @@
 
 pub mod access;
 pub mod client;
+mod lanes;
+pub mod limits;
 pub mod protocol;
 pub mod server;
 mod strict_json;

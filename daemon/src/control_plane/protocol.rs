@@ -18,7 +18,8 @@
 //! | `stats` | | viewer | [`Stats`](crate::service::api::Stats) |
 //! | `controller_list` | | viewer | `[`[`ControllerInfo`](crate::service::api::ControllerInfo)`]` |
 //! | `watch` | `hz` (0 < hz <= 1000, default 10), `count` (optional, >= 1) | viewer | a `Status` line per sample |
-//! | `arm`, `disarm`, `estop`, `reset` | | operator | `{}` |
+//! | `arm`, `disarm`, `reset` | | operator | `{}` |
+//! | `estop` | | operator | `{"requested_at_tick":..}`: the period the daemon read it at |
 //! | `controller_set` | `name`, `gains` (optional absolute path of a gains file) | operator | `{}` |
 //! | `reference_set` | `reference`: a `[reference]` table as JSON, e.g. `{"kind":"d4","scale":0.2}` | operator | `{}` |
 //! | `reference_stop` | | operator | `{}` |
@@ -548,6 +549,13 @@ pub struct Hello {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RecordStarted {
     pub path: PathBuf,
+}
+
+/// The `ok` of `estop`: the loop period the daemon was at when it read the request (the
+/// trip's `safe_at_tick` follows within two periods).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EstopDone {
+    pub requested_at_tick: u64,
 }
 
 /// The `ok` of requests that return nothing.

@@ -1,9 +1,11 @@
 //! The socket server: a current-thread tokio runtime on its own thread. Every connection is
-//! its own task; every call into the service runs on tokio's blocking pool, so a slow call
-//! (building a controller from a gains file) holds up only the connection that made it. The
+//! its own task; calls into the service run on tokio's blocking pool, so a slow call
+//! (building a controller from a gains file) holds up only the connection that made it,
+//! except the reads and the safe requests (`status`, `estop`, `disarm`, ...), which have
+//! threads of their own ([`super::lanes`]) so that a full pool cannot hold them up. The
 //! loop thread is never involved: the service answers from its lock-free status board.
+//! Connections are limited per role and uid ([`super::limits`]) and closed when idle.
 
-use std::collections::HashMap;
 use std::io;
 use std::os::fd::AsRawFd;
 use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
@@ -16,8 +18,10 @@ use tokio::net::{UnixListener, UnixStream};
 use tokio::sync::watch;
 
 use super::access::{self, Peer, Policy, Role};
+use super::lanes::Lane;
+use super::limits::{Holder, Slots};
 use super::protocol::{
-    self, Command, Done, ErrorBody, ErrorKind, Hello, RecordStarted, parse_request,
+    self, Command, Done, ErrorBody, ErrorKind, EstopDone, Hello, RecordStarted, parse_request,
 };
 use crate::service::api::{PROTOCOL_VERSION, ServiceApi};
 
@@ -26,10 +30,7 @@ use crate::service::api::{PROTOCOL_VERSION, ServiceApi};
 pub const LINE_TIMEOUT: Duration = Duration::from_secs(10);
 /// A reply line must be taken by the client within this time.
 pub const WRITE_TIMEOUT: Duration = Duration::from_secs(10);
-/// Connections served at once; further ones get a `busy` error.
-pub const MAX_CONNECTIONS: usize = 64;
-/// Connections one non-root uid may hold at once.
-pub const MAX_CONNECTIONS_PER_UID: usize = 16;
+pub use super::limits::MAX_CONNECTIONS;
 /// Threads calling into the service at once.
 const MAX_BLOCKING_THREADS: usize = 8;
 
@@ -123,6 +124,7 @@ pub struct BoundSocket {
     policy: Policy,
     max_request: usize,
     line_timeout: Duration,
+    idle_timeout: Duration,
 }
 
 /// Binds `cfg.socket`. A stale socket file (nobody listening) is replaced; a live one, or a
@@ -146,6 +148,7 @@ pub fn bind(cfg: &eha_config::ControlConfig) -> Result<BoundSocket, ServeError> 
         policy: Policy::from_config(cfg),
         max_request: cfg.max_request_bytes,
         line_timeout: LINE_TIMEOUT,
+        idle_timeout: Duration::from_secs(cfg.idle_timeout_s),
     };
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o666)).map_err(bind_err)?;
     Ok(bound)
@@ -203,7 +206,12 @@ impl BoundSocket {
             policy: policy.clone(),
             max_request: self.max_request,
             line_timeout: self.line_timeout,
-            per_uid: Mutex::new(HashMap::new()),
+            idle_timeout: self.idle_timeout,
+            slots: Mutex::new(Slots::default()),
+            // SAFETY: geteuid has no preconditions.
+            own_uid: unsafe { libc::geteuid() },
+            reads: Lane::spawn("eha-control-read").map_err(ServeError::Runtime)?,
+            safe: Lane::spawn("eha-control-safe").map_err(ServeError::Runtime)?,
         });
         let Some(listener) = self.listener.take() else {
             unreachable!("a BoundSocket is served at most once (serve takes it by value)");
@@ -287,41 +295,38 @@ struct Ctx {
     policy: Policy,
     max_request: usize,
     line_timeout: Duration,
-    /// Open connections per uid (and in total, under `u32::MAX`). Only the runtime's
-    /// thread takes this lock.
-    per_uid: Mutex<HashMap<u32, usize>>,
+    idle_timeout: Duration,
+    /// Open connections. Only the runtime's thread takes this lock, never across an await.
+    slots: Mutex<Slots>,
+    /// The daemon's own user: its watchdog probe gets the slots kept for root.
+    own_uid: u32,
+    /// `status`, `stats`, `controller_list`.
+    reads: Lane,
+    /// `estop`, `disarm`.
+    safe: Lane,
 }
 
 /// A connection slot; released on drop.
 struct Slot {
     ctx: Arc<Ctx>,
-    uid: u32,
+    holder: Holder,
 }
 
 impl Drop for Slot {
     fn drop(&mut self) {
-        let mut map = self.ctx.per_uid.lock().unwrap_or_else(|e| e.into_inner());
-        for key in [self.uid, u32::MAX] {
-            if let Some(n) = map.get_mut(&key) {
-                *n = n.saturating_sub(1);
-            }
-        }
+        let mut slots = self.ctx.slots.lock().unwrap_or_else(|e| e.into_inner());
+        slots.give_back(self.holder);
     }
 }
 
 impl Ctx {
-    fn take_slot(self: &Arc<Self>, uid: u32) -> Option<Slot> {
-        let mut map = self.per_uid.lock().unwrap_or_else(|e| e.into_inner());
-        let total = map.get(&u32::MAX).copied().unwrap_or(0);
-        let mine = map.get(&uid).copied().unwrap_or(0);
-        if total >= MAX_CONNECTIONS || (uid != 0 && mine >= MAX_CONNECTIONS_PER_UID) {
-            return None;
-        }
-        *map.entry(u32::MAX).or_default() += 1;
-        *map.entry(uid).or_default() += 1;
-        Some(Slot {
+    fn take_slot(self: &Arc<Self>, uid: u32, role: Role) -> Result<Slot, String> {
+        let privileged = uid == 0 || uid == self.own_uid;
+        let mut slots = self.slots.lock().unwrap_or_else(|e| e.into_inner());
+        let holder = slots.take(uid, role, privileged)?;
+        Ok(Slot {
             ctx: self.clone(),
-            uid,
+            holder,
         })
     }
 }
@@ -453,17 +458,19 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
         }
     };
     let (rd, mut wr) = stream.into_split();
-    let Some(_slot) = ctx.take_slot(peer.uid) else {
-        let busy = ErrorBody::new(
-            ErrorKind::Busy,
-            format!(
-                "too many connections (at most {MAX_CONNECTIONS}, {MAX_CONNECTIONS_PER_UID} per user); try again"
-            ),
-        );
-        let _ = send(&mut wr, &protocol::error_line(None, &busy)).await;
-        return;
+    // The daemon's own user may read (its watchdog probes `status`).
+    let role = match ctx.policy.role(&peer) {
+        Role::None if peer.uid == ctx.own_uid => Role::Viewer,
+        role => role,
     };
-    let role = ctx.policy.role(&peer);
+    let _slot = match ctx.take_slot(peer.uid, role) {
+        Ok(slot) => slot,
+        Err(why) => {
+            let busy = ErrorBody::new(ErrorKind::Busy, format!("busy: {why}; try again later"));
+            let _ = send(&mut wr, &protocol::error_line(None, &busy)).await;
+            return;
+        }
+    };
     let mut lines = LineReader::new(rd, ctx.max_request, ctx.line_timeout);
     let mut pending: Option<Line> = None;
     loop {
@@ -474,6 +481,17 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
                     Ok(l) => l,
                     Err(_) => return,
                 },
+                () = tokio::time::sleep(ctx.idle_timeout) => {
+                    let e = ErrorBody::new(
+                        ErrorKind::Timeout,
+                        format!(
+                            "no request for {} s (idle_timeout_s); closing the connection",
+                            ctx.idle_timeout.as_secs()
+                        ),
+                    );
+                    let _ = send(&mut wr, &protocol::error_line(None, &e)).await;
+                    return;
+                }
                 _ = stopped(&mut stop) => return,
             },
         };
@@ -566,6 +584,24 @@ async fn call<T: Send + 'static>(
         })
 }
 
+/// A read on its own lane (see [`super::lanes`]).
+async fn read<T: Send + 'static>(
+    ctx: &Ctx,
+    f: impl FnOnce(&dyn ServiceApi) -> T + Send + 'static,
+) -> Result<T, ErrorBody> {
+    let api = ctx.api.clone();
+    ctx.reads.run(move || f(api.as_ref())).await
+}
+
+/// A safe request on its own lane.
+async fn safe<T: Send + 'static>(
+    ctx: &Ctx,
+    f: impl FnOnce(&dyn ServiceApi) -> T + Send + 'static,
+) -> Result<T, ErrorBody> {
+    let api = ctx.api.clone();
+    ctx.safe.run(move || f(api.as_ref())).await
+}
+
 fn reply<T: serde::Serialize>(id: Option<u64>, r: Result<T, ErrorBody>) -> String {
     match r {
         Ok(v) => protocol::ok_line(id, &v),
@@ -590,12 +626,19 @@ async fn execute(ctx: &Ctx, peer: &Peer, role: Role, id: Option<u64>, command: C
                 role,
             }),
         ),
-        Command::Status => reply(id, call(ctx, |a| a.status()).await),
-        Command::Stats => reply(id, call(ctx, |a| a.stats()).await),
-        Command::ControllerList => reply(id, call(ctx, |a| a.controllers()).await),
+        Command::Status => reply(id, read(ctx, |a| a.status()).await),
+        Command::Stats => reply(id, read(ctx, |a| a.stats()).await),
+        Command::ControllerList => reply(id, read(ctx, |a| a.controllers()).await),
         Command::Arm => reply(id, done(call(ctx, |a| a.arm()).await).map(|()| Done {})),
-        Command::Disarm => reply(id, done(call(ctx, |a| a.disarm()).await).map(|()| Done {})),
-        Command::Estop => reply(id, done(call(ctx, |a| a.estop()).await).map(|()| Done {})),
+        Command::Disarm => reply(id, done(safe(ctx, |a| a.disarm()).await).map(|()| Done {})),
+        Command::Estop => {
+            // Stamped on arrival: how many periods the e-stop took is measured from here.
+            let requested_at_tick = ctx.api.tick();
+            reply(
+                id,
+                done(safe(ctx, |a| a.estop()).await).map(|()| EstopDone { requested_at_tick }),
+            )
+        }
         Command::Reset => reply(id, done(call(ctx, |a| a.reset()).await).map(|()| Done {})),
         Command::ControllerSet { name, gains } => reply(
             id,
@@ -644,7 +687,7 @@ async fn watch_status<R: AsyncRead + Unpin, W: AsyncWrite + Unpin>(
     loop {
         tokio::select! {
             _ = interval.tick() => {
-                send(wr, &reply(id, call(ctx, |a| a.status()).await)).await?;
+                send(wr, &reply(id, read(ctx, |a| a.status()).await)).await?;
                 sent += 1;
                 if count.is_some_and(|c| sent >= c) {
                     return Ok(None);

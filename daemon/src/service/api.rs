@@ -185,6 +185,10 @@ pub trait ServiceApi: Send + Sync + 'static {
     fn disarm(&self) -> Result<(), Refusal>;
     /// Latches the e-stop: Fault(EStop) within the same or the next period.
     fn estop(&self) -> Result<(), Refusal>;
+    /// The last period the loop completed (cheap: what a request is stamped with).
+    fn tick(&self) -> u64 {
+        self.status().tick
+    }
     /// Fault -> Inactive and unlatches the e-stop, refused while a trip condition persists.
     fn reset(&self) -> Result<(), Refusal>;
     fn controllers(&self) -> Vec<ControllerInfo>;

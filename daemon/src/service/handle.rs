@@ -2,6 +2,8 @@
 //! its mailboxes and are answered on its status board; `status` and `stats` only read the
 //! board. One request at a time (a mutex outside the loop serialises them); each waits for
 //! the loop's answer for at most [`ServiceHandle::reply_timeout`], the loop never waits.
+//! E-stop and disarm take neither that mutex nor the mailbox: they go through the loop's
+//! safety lane. Files are read (see [`super::files`]) before the mutex is taken.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -15,11 +17,12 @@ use super::api::{
     ControllerInfo, Lifecycle, PROTOCOL_VERSION, RecordingSummary, Refusal, Scheduling, ServiceApi,
     Stats, Status,
 };
+use super::files::{self, FilePolicy};
 use super::recorder::{LATENESS_BOUNDS_US, RecorderMsg, RecorderView};
 use crate::assemble;
 use crate::control_loop::{
-    AckResult, Command, CommandHandle, LoopStatus, Request, SendError, StatusBoard, SwitchError,
-    SwitchHandle,
+    AckResult, Command, CommandHandle, LoopStatus, Request, SafetyLane, SendError, StatusBoard,
+    SwitchError, SwitchHandle,
 };
 use crate::supervisor::{Limits, Refused, reason_name};
 
@@ -59,6 +62,13 @@ pub struct ServiceHandle {
     pub(crate) scheduling: Arc<OnceLock<Scheduling>>,
     pub(crate) recording_dir: PathBuf,
     pub(crate) reply_timeout: Duration,
+    /// E-stop and disarm, past the mailbox and the mutex.
+    pub(crate) safety: Arc<SafetyLane>,
+    pub(crate) gains_policy: FilePolicy,
+    pub(crate) reference_policy: FilePolicy,
+    /// The gains files the daemon was started with (its administrator's choice: read from
+    /// wherever they are).
+    pub(crate) startup_gains: Vec<PathBuf>,
 }
 
 impl std::fmt::Debug for ServiceHandle {
@@ -230,12 +240,27 @@ impl ServiceHandle {
         }
     }
 
-    /// Builds controller `kind` with the gains of `path` applied to `config`; returns it and
-    /// `config` with those gains (the active kind unchanged).
+    /// Reads and parses the gains file `path` (beneath `[control] gains_dirs` unless it is
+    /// one the daemon was started with). Holds no lock.
+    fn load_gains(&self, path: &Path) -> Result<GainsFile, Refusal> {
+        let contained = !self.startup_gains.iter().any(|p| p == path);
+        let bytes = self.gains_policy.read(path, contained)?;
+        let text = files::text(&self.gains_policy, path, bytes)?;
+        let shown = path.display().to_string();
+        GainsFile::from_toml_str(&text, &shown).map_err(|e| Refusal::BadRequest {
+            field: "gains".into(),
+            value: format!("{shown:?}"),
+            expected: gains_problem(&e),
+        })
+    }
+
+    /// Builds controller `kind` with the gains of `file` (read from `path`) applied to
+    /// `config`; returns it and `config` with those gains (the active kind unchanged).
     fn build_from_gains(
         config: &Config,
         kind: ControllerKind,
         path: &Path,
+        file: &GainsFile,
     ) -> Result<(Box<dyn eha_control::controller::Controller>, Config), Refusal> {
         let shown = path.display().to_string();
         let bad = |expected: String| Refusal::BadRequest {
@@ -243,8 +268,6 @@ impl ServiceHandle {
             value: shown.clone(),
             expected,
         };
-        let file =
-            GainsFile::load(path).map_err(|e| bad(format!("a readable gains file ({e})")))?;
         let file_kind = file.gains.controller();
         if kind != file_kind {
             return Err(bad(format!(
@@ -254,12 +277,26 @@ impl ServiceHandle {
             )));
         }
         let mut with = config.clone();
-        with.apply_gains(&file, &shown)
+        with.apply_gains(file, &shown)
             .map_err(|e| bad(format!("gains designed for this plant ({e})")))?;
         with.controller.kind = config.controller.kind;
         let controller = assemble::controller(&with, kind)
             .map_err(|e| bad(format!("gains the controller accepts ({e})")))?;
         Ok((controller, with))
+    }
+
+    /// A CSV reference from a file beneath `[control] reference_dirs`.
+    fn csv_reference(&self, path: &Path) -> Result<eha_control::reference::Reference, Refusal> {
+        let policy = &self.reference_policy;
+        let bytes = policy.read(path, true)?;
+        let text = files::text(policy, path, bytes)?;
+        eha_control::reference::TableRef::from_csv_str(&text)
+            .map(eha_control::reference::Reference::Table)
+            .map_err(|e| Refusal::BadRequest {
+                field: "reference.path".into(),
+                value: format!("{:?}", path.display().to_string()),
+                expected: format!("a reference CSV ({})", csv_problem(&e)),
+            })
     }
 
     fn controller_id(&self, name: &str) -> Option<u8> {
@@ -361,13 +398,19 @@ impl ServiceApi for ServiceHandle {
     }
 
     fn disarm(&self) -> Result<(), Refusal> {
-        let r = self.request(Request::Disarm)?;
-        self.answer(r)
+        self.check_running()?;
+        let n = self.safety.request_disarm();
+        self.wait_board(|s| s.safety.disarm >= n).map(|_| ())
     }
 
     fn estop(&self) -> Result<(), Refusal> {
-        let r = self.request(Request::EStop)?;
-        self.answer(r)
+        self.check_running()?;
+        let n = self.safety.request_estop();
+        self.wait_board(|s| s.safety.estop >= n).map(|_| ())
+    }
+
+    fn tick(&self) -> u64 {
+        self.board.read().tick
     }
 
     fn reset(&self) -> Result<(), Refusal> {
@@ -391,8 +434,10 @@ impl ServiceApi for ServiceHandle {
     }
 
     fn set_controller(&self, name: &str, gains: Option<&Path>) -> Result<(), Refusal> {
-        let mut ex = self.lock();
         self.check_running()?;
+        // The file first, with no lock held: a slow one delays only this request.
+        let file = gains.map(|p| self.load_gains(p)).transpose()?;
+        let mut ex = self.lock();
         let Some(id) = self.controller_id(name) else {
             return Err(Refusal::BadRequest {
                 field: "controller".into(),
@@ -401,20 +446,20 @@ impl ServiceApi for ServiceHandle {
             });
         };
         let before = self.board.read().stats;
-        match gains {
+        match gains.zip(file) {
             None => {
                 if self.board.read().controller == id {
                     return Ok(());
                 }
                 ex.switches.switch_to(name).map_err(Self::switch_error)?;
             }
-            Some(path) => {
+            Some((path, file)) => {
                 let kind = ControllerKind::from_name(name).map_err(|_| Refusal::BadRequest {
                     field: "controller".into(),
                     value: name.to_string(),
                     expected: format!("one of {}", self.controller_names.join(", ")),
                 })?;
-                let (controller, config) = Self::build_from_gains(&ex.config, kind, path)?;
+                let (controller, config) = Self::build_from_gains(&ex.config, kind, path, &file)?;
                 ex.switches
                     .install(controller)
                     .map_err(Self::switch_error)?;
@@ -436,8 +481,7 @@ impl ServiceApi for ServiceHandle {
     }
 
     fn set_reference(&self, reference: ReferenceConfig) -> Result<(), Refusal> {
-        let mut ex = self.lock();
-        let mut checked = ex.config.clone();
+        let mut checked = self.lock().config.clone();
         checked.reference = reference.clone();
         if let Err(e) = checked.check("request") {
             return Err(match e {
@@ -458,11 +502,16 @@ impl ServiceApi for ServiceHandle {
                 },
             });
         }
-        let built = assemble::reference_from(&reference).map_err(|e| Refusal::BadRequest {
-            field: "reference".into(),
-            value: assemble::label_of(&reference),
-            expected: e.to_string(),
-        })?;
+        // Built with no lock held: a CSV is read from disk.
+        let built = match &reference {
+            ReferenceConfig::Csv { path } => self.csv_reference(Path::new(path))?,
+            other => assemble::reference_from(other).map_err(|e| Refusal::BadRequest {
+                field: "reference".into(),
+                value: assemble::label_of(other),
+                expected: e.to_string(),
+            })?,
+        };
+        let mut ex = self.lock();
         let id = ex.next_id;
         let result = self.request_locked(&mut ex, Request::SetReference(built))?;
         if result == AckResult::Done {
@@ -477,8 +526,14 @@ impl ServiceApi for ServiceHandle {
     }
 
     fn reload_gains(&self) -> Result<(), Refusal> {
-        let mut ex = self.lock();
         self.check_running()?;
+        let files = self.lock().gains_files.clone();
+        // Read all first, with no lock held.
+        let mut loaded = Vec::with_capacity(files.len());
+        for (kind, path) in &files {
+            loaded.push((*kind, path.clone(), self.load_gains(path)?));
+        }
+        let mut ex = self.lock();
         if ex.gains_files.is_empty() {
             return Err(Refusal::WrongState {
                 state: self.state_name(),
@@ -488,11 +543,10 @@ impl ServiceApi for ServiceHandle {
             });
         }
         // Build all first: a bad file changes nothing.
-        let files = ex.gains_files.clone();
-        let mut built = Vec::with_capacity(files.len());
+        let mut built = Vec::with_capacity(loaded.len());
         let mut config = ex.config.clone();
-        for (kind, path) in &files {
-            let (controller, with) = Self::build_from_gains(&config, *kind, path)?;
+        for (kind, path, file) in &loaded {
+            let (controller, with) = Self::build_from_gains(&config, *kind, path, file)?;
             built.push(controller);
             config = with;
         }
@@ -566,3 +620,41 @@ impl ServiceApi for ServiceHandle {
 
 /// How long a recording request waits for the writer (creating or fsyncing files).
 const RECORDER_REPLY: Duration = Duration::from_secs(10);
+
+/// What is wrong with a gains file, without quoting it (a TOML error shows the offending
+/// line; serde's names the unknown key): where, and that it is not a gains file.
+fn gains_problem(e: &eha_config::ConfigError) -> String {
+    match e {
+        eha_config::ConfigError::Parse { message, .. } => {
+            let at = message
+                .lines()
+                .next()
+                .and_then(|l| l.strip_prefix("TOML parse error "))
+                .map(|l| format!(" ({l})"))
+                .unwrap_or_default();
+            format!("a gains file this build reads: not TOML of the gains schema{at}")
+        }
+        // Field names, numbers and hashes the schema defines: no file text.
+        eha_config::ConfigError::Invalid {
+            field,
+            value,
+            expected,
+            ..
+        } => format!("a gains file this build reads (`{field}` = {value}: expected {expected})"),
+        eha_config::ConfigError::Read { source, .. } => format!("a readable gains file ({source})"),
+    }
+}
+
+/// What is wrong with a reference CSV, without quoting its text.
+fn csv_problem(e: &eha_control::reference::ReferenceError) -> String {
+    use eha_control::reference::ReferenceError as E;
+    match e {
+        E::UnknownColumn { line, .. } => {
+            format!("line {line}: a header field that is not t, r, dr or d2r")
+        }
+        E::Parse { line, column, .. } => {
+            format!("line {line}, column `{column}`: a field that is not a number")
+        }
+        other => other.to_string(),
+    }
+}

@@ -9,6 +9,7 @@
 //! rig shut down, recordings finished (flushed and fsynced).
 
 pub mod api;
+mod files;
 mod handle;
 mod recorder;
 
@@ -259,6 +260,8 @@ impl Service {
         parts.board = Some(board.clone());
         parts.heartbeat = Some(heartbeat.clone());
         let commands = parts.command_channel(MAILBOX);
+        let safety = Arc::new(control_loop::SafetyLane::default());
+        parts.safety = Some(safety.clone());
         let switches = parts.switch_channel(MAILBOX);
 
         let lockstep = config.backend.sim.mode == SimMode::Lockstep;
@@ -328,6 +331,10 @@ impl Service {
             scheduling: sched,
             recording_dir: PathBuf::from(&config.recording.dir),
             reply_timeout: reply_timeout(&config, period),
+            safety,
+            gains_policy: file_policy(&config, "gains", "gains_dirs"),
+            reference_policy: file_policy(&config, "reference.path", "reference_dirs"),
+            startup_gains: gains.clone(),
         });
         tracing::info!(
             "service: loop started ({}, {} us periods), rig inactive until `arm`",
@@ -414,6 +421,23 @@ fn reply_timeout(config: &Config, period: Duration) -> Duration {
             .max(Duration::from_millis(500)),
     };
     (period * 50).max(floor)
+}
+
+/// How request files of one kind are read (see [`files`]).
+fn file_policy(config: &Config, field: &'static str, key: &'static str) -> files::FilePolicy {
+    let c = &config.control;
+    let dirs = if key == "gains_dirs" {
+        &c.gains_dirs
+    } else {
+        &c.reference_dirs
+    };
+    files::FilePolicy::new(
+        field,
+        key,
+        dirs,
+        c.max_file_bytes,
+        Duration::from_millis(c.file_timeout_ms),
+    )
 }
 
 /// The configuration with the gains files applied in order.

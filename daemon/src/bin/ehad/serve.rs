@@ -144,10 +144,11 @@ pub fn main(args: &ServeArgs) -> ExitCode {
         tracing::info!("{line}");
         if let Some(n) = &notifier {
             n.ready(&line);
-            watchdog = Some(notify::spawn_watchdog(
+            watchdog = Some(notify::spawn_watchdog_probed(
                 n.clone(),
                 heartbeat.clone(),
                 watchdog_stop.clone(),
+                plane_probe(plane.path().to_path_buf(), n.watchdog_interval()),
             ));
         }
     } else if !signalled.load(Ordering::Relaxed) {
@@ -202,5 +203,29 @@ pub fn main(args: &ServeArgs) -> ExitCode {
             tracing::error!("ehad serve: the service ended without a result");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// A `status` round trip through the control socket, on a connection kept open between
+/// probes (reopened after a failure), answered within half the watchdog interval.
+fn plane_probe(
+    socket: std::path::PathBuf,
+    interval: Option<Duration>,
+) -> impl FnMut() -> Result<(), String> + Send + 'static {
+    use eha_daemon::control_plane::{Client, Command};
+    let timeout = interval.map_or(Duration::from_secs(5), |i| i / 2);
+    let mut client: Option<Client> = None;
+    move || {
+        // A kept connection may have been closed as idle: one fresh try then.
+        if let Some(mut c) = client.take()
+            && c.call(&Command::Status).is_ok()
+        {
+            client = Some(c);
+            return Ok(());
+        }
+        let mut c = Client::connect(&socket, Some(timeout)).map_err(|e| e.to_string())?;
+        c.call(&Command::Status).map_err(|e| e.to_string())?;
+        client = Some(c);
+        Ok(())
     }
 }
