@@ -632,11 +632,17 @@ async fn execute(ctx: &Ctx, peer: &Peer, role: Role, id: Option<u64>, command: C
         Command::Arm => reply(id, done(call(ctx, |a| a.arm()).await).map(|()| Done {})),
         Command::Disarm => reply(id, done(safe(ctx, |a| a.disarm()).await).map(|()| Done {})),
         Command::Estop => {
-            // Stamped on arrival: how many periods the e-stop took is measured from here.
+            // Handed to the loop here, on arrival (two atomic operations, nothing to wait
+            // for), then stamped: the loop carries it out within two periods of the stamp.
+            let ticket = match ctx.api.estop_begin() {
+                Ok(t) => t,
+                Err(e) => return protocol::error_line(id, &ErrorBody::from(e)),
+            };
             let requested_at_tick = ctx.api.tick();
             reply(
                 id,
-                done(safe(ctx, |a| a.estop()).await).map(|()| EstopDone { requested_at_tick }),
+                done(safe(ctx, move |a| a.estop_confirm(ticket)).await)
+                    .map(|()| EstopDone { requested_at_tick }),
             )
         }
         Command::Reset => reply(id, done(call(ctx, |a| a.reset()).await).map(|()| Done {})),

@@ -189,6 +189,14 @@ pub trait ServiceApi: Send + Sync + 'static {
     fn tick(&self) -> u64 {
         self.status().tick
     }
+    /// The first half of [`Self::estop`]: hands the e-stop to the loop without waiting (never
+    /// blocks); [`Self::estop_confirm`] with the ticket waits for the loop to carry it out.
+    fn estop_begin(&self) -> Result<u64, Refusal> {
+        Ok(0)
+    }
+    fn estop_confirm(&self, _ticket: u64) -> Result<(), Refusal> {
+        self.estop()
+    }
     /// Fault -> Inactive and unlatches the e-stop, refused while a trip condition persists.
     fn reset(&self) -> Result<(), Refusal>;
     fn controllers(&self) -> Vec<ControllerInfo>;

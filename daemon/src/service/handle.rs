@@ -404,9 +404,17 @@ impl ServiceApi for ServiceHandle {
     }
 
     fn estop(&self) -> Result<(), Refusal> {
+        let n = self.estop_begin()?;
+        self.estop_confirm(n)
+    }
+
+    fn estop_begin(&self) -> Result<u64, Refusal> {
         self.check_running()?;
-        let n = self.safety.request_estop();
-        self.wait_board(|s| s.safety.estop >= n).map(|_| ())
+        Ok(self.safety.request_estop())
+    }
+
+    fn estop_confirm(&self, ticket: u64) -> Result<(), Refusal> {
+        self.wait_board(|s| s.safety.estop >= ticket).map(|_| ())
     }
 
     fn tick(&self) -> u64 {

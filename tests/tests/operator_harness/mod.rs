@@ -31,6 +31,10 @@ pub struct Options {
     pub sim_faults: Vec<String>,
     /// Extra environment for ehad (NOTIFY_SOCKET, WATCHDOG_USEC, ...).
     pub env: Vec<(String, String)>,
+    /// `[control] reference_dirs`, `gains_dirs`, `idle_timeout_s`.
+    pub reference_dirs: Option<Vec<String>>,
+    pub gains_dirs: Option<Vec<String>>,
+    pub idle_timeout_s: Option<u64>,
 }
 
 #[derive(Debug)]
@@ -74,6 +78,15 @@ pub fn start(opts: &Options) -> Daemon {
     if let Some(ms) = opts.sample_timeout_ms {
         config.backend.sim.sample_timeout_ms = ms;
         config.backend.sim.peer_timeout_ms = config.backend.sim.peer_timeout_ms.max(ms * 2);
+    }
+    if let Some(d) = &opts.reference_dirs {
+        config.control.reference_dirs = d.clone();
+    }
+    if let Some(d) = &opts.gains_dirs {
+        config.control.gains_dirs = d.clone();
+    }
+    if let Some(s) = opts.idle_timeout_s {
+        config.control.idle_timeout_s = s;
     }
     config.control.socket = socket.display().to_string();
     config.recording.dir = recordings.display().to_string();
