@@ -352,7 +352,7 @@ fn hostile(
         let _ = s.write_all(&bytes);
         let _ = s.write_all(b"\n");
         // Keep some connections (unread) for a while, drop others at once.
-        if rng.next() % 2 == 0 {
+        if rng.next().is_multiple_of(2) {
             std::thread::sleep(Duration::from_millis(rng.next() % 50));
         }
     }
