@@ -18,6 +18,12 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let instance = unique("operator");
     let mut config = lockstep_config(dir.path(), &instance);
     config.recording.mcap = true;
+    // Gains files come only from the configured directories.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../config/shipped/gains")
+        .canonicalize()
+        .unwrap();
+    config.control.gains_dirs = vec![shipped.display().to_string()];
     let _sim = Sim::start(dir.path(), &config, &[]);
     let (service, api) = serve(&config);
     let heartbeat = service.heartbeat();
@@ -43,7 +49,7 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let first_switch = api.status().tick;
     until(&api, "300 more", |s| s.tick >= first_switch + 300);
     // H2 has no gains in the configuration: build it from the shipped gains file.
-    let gains = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/shipped/gains/eha-h2.toml");
+    let gains = shipped.join("eha-h2.toml");
     api.set_controller("h2", Some(&gains)).unwrap();
     let h2 = api
         .controllers()
