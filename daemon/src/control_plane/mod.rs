@@ -5,8 +5,11 @@
 
 pub mod access;
 pub mod client;
+mod lanes;
+pub mod limits;
 pub mod protocol;
 pub mod server;
+mod strict_json;
 
 pub use access::{Peer, Policy, Role};
 pub use client::{Client, ClientError};

@@ -8,7 +8,8 @@
 //! # Requests
 //! `{"v":1,"id":7,"cmd":"arm"}`: `v` (required) is the protocol version, 1; `id` (optional,
 //! non-negative integer) is echoed in the reply; `cmd` names the request; the other fields
-//! are the request's parameters. Unknown fields are refused.
+//! are the request's parameters. Unknown fields are refused, and so is a key that appears
+//! twice in an object (at any depth): `malformed`.
 //!
 //! | `cmd` | parameters | needs | `ok` of the reply |
 //! |---|---|---|---|
@@ -17,7 +18,8 @@
 //! | `stats` | | viewer | [`Stats`](crate::service::api::Stats) |
 //! | `controller_list` | | viewer | `[`[`ControllerInfo`](crate::service::api::ControllerInfo)`]` |
 //! | `watch` | `hz` (0 < hz <= 1000, default 10), `count` (optional, >= 1) | viewer | a `Status` line per sample |
-//! | `arm`, `disarm`, `estop`, `reset` | | operator | `{}` |
+//! | `arm`, `disarm`, `reset` | | operator | `{}` |
+//! | `estop` | | operator | `{"requested_at_tick":..}`: the period the daemon read it at |
 //! | `controller_set` | `name`, `gains` (optional absolute path of a gains file) | operator | `{}` |
 //! | `reference_set` | `reference`: a `[reference]` table as JSON, e.g. `{"kind":"d4","scale":0.2}` | operator | `{}` |
 //! | `reference_stop` | | operator | `{}` |
@@ -343,7 +345,7 @@ fn quote(value: &serde_json::Value) -> String {
 /// Parses one request line (without its newline). On error, the id is returned when it
 /// could be read, so that the error reply carries it.
 pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
-    let value: serde_json::Value = serde_json::from_slice(line).map_err(|e| {
+    let value: serde_json::Value = super::strict_json::from_slice(line).map_err(|e| {
         (
             None,
             ErrorBody::new(
@@ -547,6 +549,13 @@ pub struct Hello {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RecordStarted {
     pub path: PathBuf,
+}
+
+/// The `ok` of `estop`: the loop period the daemon was at when it read the request (the
+/// trip's `safe_at_tick` follows within two periods).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EstopDone {
+    pub requested_at_tick: u64,
 }
 
 /// The `ok` of requests that return nothing.
