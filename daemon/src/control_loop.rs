@@ -58,6 +58,9 @@ pub struct LoopSettings {
     /// End the run at the first trip, after the safe command went out (a run of `ehad`); the
     /// service instead stays in `Fault` until reset.
     pub stop_on_trip: bool,
+    /// After the loop, push one more record for the final safe write (0 V from the tick
+    /// after the last period), so a recording shows how the rig was left (the service).
+    pub record_final_write: bool,
 }
 
 impl LoopSettings {
@@ -74,6 +77,7 @@ impl LoopSettings {
             supervisor: Limits::from_config(config),
             auto_arm: true,
             stop_on_trip: true,
+            record_final_write: false,
         }
     }
 
@@ -83,6 +87,7 @@ impl LoopSettings {
             periods: u64::MAX,
             auto_arm: false,
             stop_on_trip: false,
+            record_final_write: true,
             ..Self::for_run(config, u64::MAX)
         }
     }
@@ -266,6 +271,10 @@ pub fn run_with<R: Rig>(
     let safe_state_error = match rig.write_safe() {
         Ok(()) => {
             state.supervisor.on_safe_state(state.k);
+            if settings.record_final_write {
+                let last = state.final_safe_record(settings.period_ns);
+                period::push_record(&mut producer, last, settings.lockstep, &mut state.stats);
+            }
             None
         }
         Err(e) => Some(e.to_string()),

@@ -140,10 +140,14 @@ pub fn draw(path: &Path, records: &[TickRecord], title: &str) -> Result<(), Plot
 
 /// Draws the figure of a recording's (or a run's) CSV file into `out_svg`.
 pub fn draw_recording(csv: &Path, out_svg: &Path, title: &str) -> Result<(), PlotError> {
-    let records = crate::recording::read_csv(csv).map_err(|e| PlotError {
+    let got = crate::recording::read_csv_tolerant(csv).map_err(|e| PlotError {
         path: out_svg.display().to_string(),
         message: e.to_string(),
     })?;
+    if let Some(why) = &got.truncated {
+        tracing::warn!("{why}");
+    }
+    let records = got.records;
     // Time from the first record: a recording starts anywhere in the run.
     let t0 = records.first().map_or(0.0, |r| r.t);
     let shifted: Vec<TickRecord> = records

@@ -69,9 +69,7 @@ fn drive_until_trip(
     let config = lockstep_config(&dir, &instance);
     let mut sim = Sim::start(&dir, &config, inject);
     let (service, api) = serve(&config);
-    let path = api
-        .record_start(Some(&dir.join(format!("{tag}.csv"))))
-        .unwrap();
+    let path = api.record_start(Some(&format!("{tag}.csv"))).unwrap();
     api.arm().unwrap();
     api.set_reference(reference).unwrap();
     // `arm` succeeded above; a reference the pump cannot follow may trip within a few lockstep
@@ -261,7 +259,7 @@ fn the_estop_trips_at_the_tick_it_is_taken_and_latches_until_reset() {
     let config = lockstep_config(&dir, &instance);
     let _sim = Sim::start(&dir, &config, &[]);
     let (service, api) = serve(&config);
-    let path = api.record_start(Some(&dir.join("estop.csv"))).unwrap();
+    let path = api.record_start(Some("estop.csv")).unwrap();
     api.arm().unwrap();
     api.set_reference(sine()).unwrap();
     let s = api.status();

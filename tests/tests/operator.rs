@@ -58,7 +58,7 @@ fn arm_reference_two_switches_record_stop_and_shutdown() {
     ok(&d, &["arm"]);
     assert_eq!(json(&d, &["status"])["lifecycle"], "armed");
     let csv = d.recordings.join("flow.csv");
-    let started = ok(&d, &["record", "start", "--path", csv.to_str().unwrap()]);
+    let started = ok(&d, &["record", "start", "--name", "flow"]);
     assert!(started.contains("flow.csv"), "{started}");
     ok(&d, &["reference", "set", "d4", "--scale", "0.2"]);
     run_for(&d, 300);
@@ -161,7 +161,7 @@ fn sigterm_stops_the_service_cleanly_and_finishes_the_recording() {
     let mut d = start(&Options::default());
     ok(&d, &["arm"]);
     let csv = d.recordings.join("term.csv");
-    ok(&d, &["record", "start", "--path", csv.to_str().unwrap()]);
+    ok(&d, &["record", "start", "--name", "term"]);
     run_for(&d, 200);
     let status = d.terminate();
     assert!(

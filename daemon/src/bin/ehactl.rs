@@ -188,9 +188,10 @@ enum GainsVerb {
 enum RecordVerb {
     /// Start recording.
     Start {
-        /// The CSV file. Default: a new file in `[recording] dir`.
-        #[arg(long, value_name = "PATH")]
-        path: Option<PathBuf>,
+        /// The recording's name: NAME.csv (.mcap, .meta.json) in the daemon's `[recording]
+        /// dir`; letters, digits, `-`, `_`, `.`, no `/`. Default: a time stamp.
+        #[arg(long, visible_alias = "path", value_name = "NAME")]
+        name: Option<String>,
     },
     /// Stop recording and print what was written.
     Stop,
@@ -355,12 +356,7 @@ fn command(verb: &Verb) -> Result<Option<Command>, Failure> {
         },
         Verb::Reference(ReferenceVerb::Stop) => Command::ReferenceStop,
         Verb::Gains(GainsVerb::Reload) => Command::GainsReload,
-        Verb::Record(RecordVerb::Start { path }) => Command::RecordStart {
-            path: path
-                .as_ref()
-                .map(|p| absolute("--path", p, false))
-                .transpose()?,
-        },
+        Verb::Record(RecordVerb::Start { name }) => Command::RecordStart { path: name.clone() },
         Verb::Record(RecordVerb::Stop) => Command::RecordStop,
         Verb::Watch { .. } | Verb::Plot { .. } => return Ok(None),
     }))

@@ -37,6 +37,8 @@ pub(super) struct LoopState {
     /// A reference taken out of use with no port to send it out through (a run of `ehad`):
     /// kept, to be freed with the state after the loop.
     retired: Option<Reference>,
+    /// The record of the last period (the final safe write's record starts from it).
+    last_record: TickRecord,
 }
 
 impl LoopState {
@@ -55,6 +57,30 @@ impl LoopState {
             ack: Ack::default(),
             status: LoopStatus::default(),
             retired: None,
+            last_record: TickRecord::default(),
+        }
+    }
+
+    /// The record of the final safe write: tick `k` (the one after the last period) with
+    /// 0 V commanded, no new measurement (NaN), reference and estimate as last seen.
+    pub fn final_safe_record(&self, period_ns: u64) -> TickRecord {
+        let ts = period_ns as f64 * 1e-9;
+        TickRecord {
+            k: self.k,
+            t: self.k as f64 * ts,
+            y: f64::NAN,
+            x_true: f64::NAN,
+            v_true: f64::NAN,
+            p1: f64::NAN,
+            p2: f64::NAN,
+            e: f64::NAN,
+            u_raw: 0.0,
+            u: 0.0,
+            saturated: false,
+            switched: false,
+            lateness_ns: 0,
+            compute_ns: 0,
+            ..self.last_record
         }
     }
 
@@ -243,6 +269,7 @@ pub(super) fn run_periods<R: Rig>(
             },
             compute_ns,
         };
+        st.last_record = record;
         push_record(producer, record, s.lockstep, &mut st.stats);
 
         st.stats.ticks += 1;
@@ -409,7 +436,7 @@ fn switch_due(k: u64, parts: &mut LoopParts, next: &mut usize, stats: &mut LoopS
 /// Lockstep runs are not real-time: there the loop waits for the writer, so no record is
 /// lost. In real time a full ring drops the record and counts it.
 #[inline]
-fn push_record(
+pub(super) fn push_record(
     producer: &mut rtrb::Producer<TickRecord>,
     mut record: TickRecord,
     lockstep: bool,

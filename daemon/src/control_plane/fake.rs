@@ -117,6 +117,8 @@ impl ServiceApi for Fake {
                 path: p.clone(),
                 records: 10,
                 dropped: 0,
+                error: None,
+                lost: 0,
             }),
         }
     }
@@ -246,7 +248,7 @@ impl ServiceApi for Fake {
         Ok(())
     }
 
-    fn record_start(&self, path: Option<&Path>) -> Result<PathBuf, Refusal> {
+    fn record_start(&self, name: Option<&str>) -> Result<PathBuf, Refusal> {
         let mut s = self.log("record_start");
         if s.recording.is_some() {
             return Err(Refusal::WrongState {
@@ -254,7 +256,7 @@ impl ServiceApi for Fake {
                 reason: "a recording is already running".into(),
             });
         }
-        let p = path.map_or_else(|| PathBuf::from("/tmp/fake.csv"), Path::to_path_buf);
+        let p = PathBuf::from("/tmp").join(name.unwrap_or("fake.csv"));
         s.recording = Some(p.clone());
         Ok(p)
     }

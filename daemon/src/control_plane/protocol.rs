@@ -22,7 +22,7 @@
 //! | `reference_set` | `reference`: a `[reference]` table as JSON, e.g. `{"kind":"d4","scale":0.2}` | operator | `{}` |
 //! | `reference_stop` | | operator | `{}` |
 //! | `gains_reload` | | operator | `{}` |
-//! | `record_start` | `path` (optional absolute path of the CSV) | operator | `{"path":".."}` |
+//! | `record_start` | `name` (optional recording name, no `/`: the files go into `[recording] dir`; `path` is accepted as an alias) | operator | `{"path":".."}` |
 //! | `record_stop` | | operator | [`RecordingSummary`](crate::service::api::RecordingSummary) |
 //! | `shutdown` | | operator | `{}` (sent before the daemon stops) |
 //!
@@ -82,8 +82,15 @@ pub enum Command {
     ReferenceStop,
     GainsReload,
     RecordStart {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        path: Option<PathBuf>,
+        /// The recording's name (the Rust field keeps its old name; `path` on the wire is
+        /// an alias of `name`).
+        #[serde(
+            default,
+            rename = "name",
+            alias = "path",
+            skip_serializing_if = "Option::is_none"
+        )]
+        path: Option<String>,
     },
     RecordStop,
     Shutdown,
@@ -157,7 +164,7 @@ impl Command {
             "watch" => &["hz", "count"],
             "controller_set" => &["name", "gains"],
             "reference_set" => &["reference"],
-            "record_start" => &["path"],
+            "record_start" => &["name", "path"],
             _ => &[],
         }
     }
@@ -193,7 +200,10 @@ impl Command {
                 }
                 absolute("gains", gains.as_ref())?;
             }
-            Command::RecordStart { path } => absolute("path", path.as_ref())?,
+            Command::RecordStart { path: Some(name) } => {
+                crate::recording::name::csv_file_name(name)
+                    .map_err(|rule| ErrorBody::bad_field("name", format!("{name:?}"), rule))?;
+            }
             _ => {}
         }
         Ok(())

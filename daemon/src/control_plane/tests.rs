@@ -43,7 +43,7 @@ fn every_command() -> Vec<Command> {
         Command::ReferenceStop,
         Command::GainsReload,
         Command::RecordStart {
-            path: Some("/var/lib/eha/r.csv".into()),
+            path: Some("r.csv".into()),
         },
         Command::RecordStop,
         Command::Shutdown,
@@ -165,9 +165,16 @@ fn bad_requests_name_the_field_the_value_and_what_is_accepted() {
     let (_, e) = err_of(r#"{"v":1,"cmd":"watch","count":0}"#);
     assert_eq!(e.field.as_deref(), Some("count"));
 
-    let (_, e) = err_of(r#"{"v":1,"cmd":"record_start","path":"rel/r.csv"}"#);
-    assert_eq!(e.field.as_deref(), Some("path"));
-    assert_eq!(e.expected.as_deref(), Some("an absolute path"));
+    // A recording is named, never placed: paths are refused under either field name.
+    for bad in ["rel/r.csv", "/tmp/r.csv", "..", "../r.csv"] {
+        for field in ["name", "path"] {
+            let (_, e) = err_of(&format!(
+                r#"{{"v":1,"cmd":"record_start","{field}":"{bad}"}}"#
+            ));
+            assert_eq!(e.field.as_deref(), Some("name"), "{bad}");
+            assert!(e.expected.as_deref().unwrap().contains("no `/`"), "{e:?}");
+        }
+    }
 
     let (_, e) = err_of(r#"{"v":1,"cmd":"controller_set","name":"h2","gains":"g.toml"}"#);
     assert_eq!(e.field.as_deref(), Some("gains"));
@@ -448,7 +455,7 @@ fn requests_reach_the_service_and_replies_come_back_in_order() {
     assert!(list.iter().any(|i| i.name == "rsmc" && i.active));
     let started: RecordStarted = c
         .call_as(&Command::RecordStart {
-            path: Some("/tmp/x.csv".into()),
+            path: Some("x.csv".into()),
         })
         .unwrap();
     assert_eq!(started.path, PathBuf::from("/tmp/x.csv"));

@@ -14,6 +14,15 @@ use super::columns::{self, Row};
 use super::{METADATA_NAME, RecordingError, RecordingMeta, SCHEMA_NAME, TOPIC, create_new};
 use crate::telemetry::TickRecord;
 
+/// An MCAP error with its I/O cause spelled out (the mcap crate's text alone hides whether
+/// the disk was full).
+fn mcap_error(path: &Path, e: mcap::McapError) -> RecordingError {
+    match &e {
+        mcap::McapError::Io(io) => RecordingError::write(path, format!("{e}: {io}")),
+        _ => RecordingError::write(path, e),
+    }
+}
+
 pub(super) struct McapSink {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
@@ -49,7 +58,7 @@ pub(super) fn metadata_map(meta: &RecordingMeta) -> BTreeMap<String, String> {
 impl McapSink {
     pub(super) fn create(path: &Path, meta: &RecordingMeta) -> Result<Self, RecordingError> {
         let file = create_new(path)?;
-        let err = |e: mcap::McapError| RecordingError::write(path, e);
+        let err = |e: mcap::McapError| mcap_error(path, e);
         let options = mcap::WriteOptions::new()
             .compression(None)
             .profile("")
@@ -99,22 +108,20 @@ impl McapSink {
         self.sequence = self.sequence.wrapping_add(1);
         self.writer
             .write_to_known_channel(&header, &self.buf)
-            .map_err(|e| RecordingError::write(&self.path, e))
+            .map_err(|e| mcap_error(&self.path, e))
     }
 
     /// Closes the current chunk and hands it to the OS: a crash after this loses nothing
     /// before it (`mcap recover` rebuilds the missing summary).
     pub(super) fn flush(&mut self) -> Result<(), RecordingError> {
-        self.writer
-            .flush()
-            .map_err(|e| RecordingError::write(&self.path, e))
+        self.writer.flush().map_err(|e| mcap_error(&self.path, e))
     }
 
     /// Writes the summary and footer, flushes and fsyncs; returns the path.
     pub(super) fn finish(mut self) -> Result<PathBuf, RecordingError> {
         self.writer
             .finish()
-            .map_err(|e| RecordingError::write(&self.path, e))?;
+            .map_err(|e| mcap_error(&self.path, e))?;
         let sync = |source| RecordingError::Sync {
             path: self.path.clone(),
             source,

@@ -20,6 +20,7 @@
 mod columns;
 mod csv_file;
 mod mcap_file;
+pub mod name;
 mod sidecar;
 #[cfg(test)]
 mod tests;
@@ -30,7 +31,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use columns::{COLUMNS, Kind, json_schema};
-pub use csv_file::read_csv;
+pub use csv_file::{CsvRead, read_csv, read_csv_tolerant};
 pub use mcap_file::{McapRecording, read_mcap};
 pub use sidecar::{Column, SIDECAR_VERSION, Sidecar};
 
@@ -127,16 +128,28 @@ impl RecordingError {
     }
 }
 
-/// Creates a file that must not exist yet: a recording never overwrites another.
+/// Mode of every recording file: the service user writes, its group (viewers) reads.
+pub const FILE_MODE: u32 = 0o640;
+
+/// Creates a file that must not exist yet: a recording never overwrites another. O_EXCL and
+/// O_NOFOLLOW: a symlink planted under the name fails the create instead of redirecting the
+/// write. The mode is set explicitly afterwards, so the umask cannot widen or narrow it.
 fn create_new(path: &Path) -> Result<File, RecordingError> {
-    File::options()
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let create = |source| RecordingError::Create {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::options()
         .write(true)
         .create_new(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .mode(FILE_MODE)
         .open(path)
-        .map_err(|source| RecordingError::Create {
-            path: path.to_path_buf(),
-            source,
-        })
+        .map_err(create)?;
+    file.set_permissions(std::fs::Permissions::from_mode(FILE_MODE))
+        .map_err(create)?;
+    Ok(file)
 }
 
 /// fsyncs a directory, so that the names of new files in it are durable too.
@@ -164,6 +177,20 @@ pub struct RecordingWriter {
     mcap_path: Option<PathBuf>,
     meta_path: PathBuf,
     sidecar: Sidecar,
+    /// Records handed to `write` (the sidecar counts those in the file).
+    taken: u64,
+}
+
+/// What is left of a recording stopped by a write error ([`RecordingWriter::abort`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AbortedRecording {
+    pub csv: PathBuf,
+    /// Whole rows in the CSV.
+    pub records_in_file: u64,
+    /// Records taken that are not in the CSV.
+    pub lost: u64,
+    /// Why the sidecar could not be updated (it then still says `complete: false`).
+    pub sidecar_error: Option<String>,
 }
 
 impl std::fmt::Debug for RecordingWriter {
@@ -241,11 +268,13 @@ impl RecordingWriter {
             mcap_path,
             meta_path,
             sidecar,
+            taken: 0,
         })
     }
 
     /// Appends one record to every file.
     pub fn write(&mut self, r: &TickRecord) -> Result<(), RecordingError> {
+        self.taken += 1;
         self.csv.write(r)?;
         if let Some(m) = &mut self.mcap {
             m.write(r)?;
@@ -277,6 +306,35 @@ impl RecordingWriter {
     /// Records written so far.
     pub fn records(&self) -> u64 {
         self.sidecar.records
+    }
+
+    /// Ends a recording after a write error: keeps the whole rows the CSV holds, closes the
+    /// MCAP as far as the disk lets it, and marks the sidecar incomplete with the error and
+    /// the count of records lost. Never fails: what could not be done is in the result.
+    pub fn abort(mut self, error: &str) -> AbortedRecording {
+        // The error may have been the MCAP's: the CSV's buffered rows may still fit.
+        let _ = self.csv.flush();
+        let records_in_file = self.csv.rows_in_file();
+        let lost = self.taken - records_in_file;
+        let csv = self.csv.abandon();
+        if let Some(m) = self.mcap.take() {
+            let _ = m.finish();
+        }
+        let mut sidecar = self.sidecar;
+        sidecar.records = records_in_file;
+        sidecar.lost = lost;
+        sidecar.error = Some(error.to_string());
+        sidecar.complete = false;
+        let sidecar_error = sidecar
+            .replace(&self.meta_path)
+            .err()
+            .map(|e| e.to_string());
+        AbortedRecording {
+            csv,
+            records_in_file,
+            lost,
+            sidecar_error,
+        }
     }
 
     /// Ticks missing between the first and the last record so far.

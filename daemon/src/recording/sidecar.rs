@@ -38,6 +38,12 @@ pub struct Sidecar {
     pub last_tick: Option<u64>,
     /// Ticks between the first and the last record that are not in the file (ring overflow).
     pub missing_ticks: u64,
+    /// Why the recording stopped early (a write error), when it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Records the writer took but could not put in the file (after a write error).
+    #[serde(default)]
+    pub lost: u64,
 }
 
 impl Sidecar {
@@ -70,6 +76,8 @@ impl Sidecar {
             first_tick: None,
             last_tick: None,
             missing_ticks: 0,
+            error: None,
+            lost: 0,
         }
     }
 
@@ -79,18 +87,23 @@ impl Sidecar {
         v
     }
 
-    /// First version: must not exist yet.
+    /// First version: must not exist yet. Removed again if it cannot be written whole, so a
+    /// refused start leaves no empty sidecar.
     pub(super) fn create(&self, path: &Path) -> Result<(), RecordingError> {
         let mut f = create_new(path)?;
-        f.write_all(&self.bytes())
-            .and_then(|()| f.sync_all())
-            .map_err(|source| RecordingError::Sync {
+        let written = f.write_all(&self.bytes()).and_then(|()| f.sync_all());
+        written.map_err(|source| {
+            let _ = std::fs::remove_file(path);
+            RecordingError::Sync {
                 path: path.to_path_buf(),
                 source,
-            })
+            }
+        })
     }
 
-    /// Final version, replacing the first atomically.
+    /// Final version, replacing the first atomically. The temporary file is created like
+    /// every recording file (O_EXCL, no symlink followed); one left by a crash is removed
+    /// first (unlink never follows a symlink either).
     pub(super) fn replace(&self, path: &Path) -> Result<(), RecordingError> {
         let mut tmp = PathBuf::from(path);
         tmp.as_mut_os_string().push(".tmp");
@@ -98,14 +111,19 @@ impl Sidecar {
             path: p.to_path_buf(),
             source,
         };
-        let mut f = std::fs::File::create(&tmp).map_err(|source| RecordingError::Create {
-            path: tmp.clone(),
-            source,
-        })?;
-        f.write_all(&self.bytes())
+        match std::fs::remove_file(&tmp) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(sync(&tmp, e)),
+            _ => {}
+        }
+        let mut f = create_new(&tmp)?;
+        let written = f
+            .write_all(&self.bytes())
             .and_then(|()| f.sync_all())
-            .map_err(|e| sync(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| sync(path, e))
+            .and_then(|()| std::fs::rename(&tmp, path));
+        written.map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            sync(path, e)
+        })
     }
 
     /// Reads a sidecar back.

@@ -342,3 +342,82 @@ fn fsync_of_a_missing_directory_names_it() {
     let dir = TestDir::new("sync");
     sync_dir(&dir.0).unwrap();
 }
+
+#[test]
+fn a_symlink_planted_under_any_file_name_is_never_followed() {
+    use std::os::unix::fs::{PermissionsExt, symlink};
+    for planted in ["x.csv", "x.mcap", "x.meta.json", "x.meta.json.tmp"] {
+        let dir = TestDir::new("symlink");
+        let victim = dir.path("victim");
+        std::fs::write(&victim, "precious").unwrap();
+        symlink(&victim, dir.path(planted)).unwrap();
+        let csv = dir.path("x.csv");
+        // Refused at start, or (the temporary file) replaced at finish without following it.
+        if let Ok(mut w) = RecordingWriter::create(&csv, true, &meta()) {
+            for r in records(0, 5) {
+                w.write(&r).unwrap();
+            }
+            let files = w.finish().unwrap();
+            let mode = std::fs::metadata(&files.meta).unwrap().permissions().mode();
+            assert_eq!(mode & 0o777, FILE_MODE, "{planted}");
+        }
+        assert_eq!(
+            std::fs::read_to_string(&victim).unwrap(),
+            "precious",
+            "{planted}"
+        );
+    }
+}
+
+#[test]
+fn every_file_gets_the_recording_mode_whatever_the_umask() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = TestDir::new("mode");
+    let files = write_all(&dir.path("m.csv"), true, &records(0, 3));
+    for p in [files.csv, files.mcap.unwrap(), files.meta] {
+        let mode = std::fs::metadata(&p).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, FILE_MODE, "{}", p.display());
+    }
+}
+
+#[test]
+fn rows_reach_the_file_whole_and_a_cut_last_row_is_skipped_and_reported() {
+    let dir = TestDir::new("whole");
+    let csv = dir.path("w.csv");
+    let mut w = RecordingWriter::create(&csv, false, &meta()).unwrap();
+    // More than one chunk: the writer hands rows to the OS by itself.
+    let recs = records(0, 1500);
+    for r in &recs {
+        w.write(r).unwrap();
+    }
+    let on_disk = std::fs::read(&csv).unwrap();
+    assert!(!on_disk.is_empty());
+    assert_eq!(on_disk.last(), Some(&b'\n'), "a chunk ended mid-row");
+    // What a crash mid-write leaves: part of a row.
+    let mut cut = on_disk.clone();
+    cut.extend_from_slice(b"1234,1.234,0.0");
+    let crashed = dir.path("crashed.csv");
+    std::fs::write(&crashed, &cut).unwrap();
+    let got = read_csv_tolerant(&crashed).unwrap();
+    let whole = got.records.len();
+    assert!(whole > 0);
+    assert_same(&got.records, &recs[..whole]);
+    let why = got.truncated.expect("the cut row is reported");
+    assert!(
+        why.contains("incomplete") && why.contains("14 bytes"),
+        "{why}"
+    );
+    let strict = read_csv(&crashed).unwrap_err().to_string();
+    assert!(strict.contains("incomplete"), "{strict}");
+    drop(w);
+}
+
+#[test]
+fn a_failed_start_leaves_no_file_behind() {
+    let dir = TestDir::new("nostart");
+    std::fs::create_dir(dir.path("x.mcap")).unwrap();
+    let csv = dir.path("x.csv");
+    assert!(RecordingWriter::create(&csv, true, &meta()).is_err());
+    assert!(!csv.exists());
+    assert!(!dir.path("x.meta.json").exists());
+}

@@ -81,12 +81,20 @@ pub struct Scheduling {
     pub memory_locked: bool,
 }
 
-/// An active recording.
+/// An active recording, or one a write error stopped (until `record stop` acknowledges it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RecordingStatus {
     pub path: PathBuf,
+    /// Records written (after an error: whole rows in the CSV).
     pub records: u64,
     pub dropped: u64,
+    /// The write error (ENOSPC, EIO, ...) that stopped the recording; None while it runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Records lost to that error: those not in the file, and every record of the loop since
+    /// (counted until `record stop`).
+    #[serde(default)]
+    pub lost: u64,
 }
 
 /// A finished recording.
@@ -198,7 +206,10 @@ pub trait ServiceApi: Send + Sync + 'static {
     fn stop_reference(&self) -> Result<(), Refusal>;
     /// Re-reads the gains files the bank was built from and switches bumplessly.
     fn reload_gains(&self) -> Result<(), Refusal>;
-    fn record_start(&self, path: Option<&Path>) -> Result<PathBuf, Refusal>;
+    /// Starts recording to `[recording] dir`/NAME.csv (and .mcap, .meta.json); `name` is a
+    /// plain file name ([`csv_file_name`](crate::recording::name::csv_file_name)), default a
+    /// time stamp. Returns the CSV's path.
+    fn record_start(&self, name: Option<&str>) -> Result<PathBuf, Refusal>;
     fn record_stop(&self) -> Result<RecordingSummary, Refusal>;
     /// Safe state, stop the loop, flush recordings, exit.
     fn shutdown(&self);

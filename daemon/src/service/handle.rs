@@ -274,7 +274,7 @@ impl ServiceHandle {
         let stamp = utc_stamp();
         let mut path = self.recording_dir.join(format!("ehad-{stamp}.csv"));
         let mut n = 1;
-        while path.exists() {
+        while path.symlink_metadata().is_ok() {
             path = self.recording_dir.join(format!("ehad-{stamp}-{n}.csv"));
             n += 1;
         }
@@ -509,33 +509,37 @@ impl ServiceApi for ServiceHandle {
         .map(|_| ())
     }
 
-    fn record_start(&self, path: Option<&Path>) -> Result<PathBuf, Refusal> {
+    fn record_start(&self, name: Option<&str>) -> Result<PathBuf, Refusal> {
         self.check_running()?;
-        let path = match path {
-            Some(p) if p.is_absolute() => p.to_path_buf(),
-            Some(p) => self.recording_dir.join(p),
-            None => {
-                std::fs::create_dir_all(&self.recording_dir).map_err(|e| {
-                    Refusal::Failed(format!(
-                        "cannot create the recording directory {}: {e}",
-                        self.recording_dir.display()
-                    ))
-                })?;
-                self.default_recording_path()
-            }
+        // A name, never a path: recordings go only into the recording directory.
+        let file = name
+            .map(|n| {
+                crate::recording::name::csv_file_name(n).map_err(|rule| Refusal::BadRequest {
+                    field: "name".into(),
+                    value: format!("{n:?}"),
+                    expected: rule.into(),
+                })
+            })
+            .transpose()?;
+        std::fs::create_dir_all(&self.recording_dir).map_err(|e| {
+            Refusal::Failed(format!(
+                "cannot create the recording directory {}: {e}",
+                self.recording_dir.display()
+            ))
+        })?;
+        let path = match file {
+            Some(f) => self.recording_dir.join(f),
+            None => self.default_recording_path(),
         };
-        if path.extension().is_none_or(|e| e != "csv") {
+        // symlink_metadata: a symlink (even a dangling one) under the name counts as taken.
+        if path.symlink_metadata().is_ok() {
             return Err(Refusal::BadRequest {
-                field: "path".into(),
-                value: path.display().to_string(),
-                expected: "a file name ending in .csv (the MCAP file goes next to it)".into(),
-            });
-        }
-        if path.exists() {
-            return Err(Refusal::BadRequest {
-                field: "path".into(),
-                value: path.display().to_string(),
-                expected: "a file that does not exist yet (recordings never overwrite)".into(),
+                field: "name".into(),
+                value: format!("{:?}", name.unwrap_or_default()),
+                expected: format!(
+                    "a name not used yet ({} exists; recordings never overwrite)",
+                    path.display()
+                ),
             });
         }
         let (tx, rx) = mpsc::channel();

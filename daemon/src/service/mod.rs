@@ -130,6 +130,9 @@ impl std::fmt::Display for ServiceReport {
                 r.dropped
             )?;
         }
+        for e in &self.recorder_errors {
+            write!(f, "; RECORDING ERROR: {e}")?;
+        }
         if let Some(e) = &self.fault {
             write!(f, "; FAULT: {e}")?;
         }

@@ -123,7 +123,6 @@ pub struct RecorderReport {
 struct Active {
     writer: RecordingWriter,
     dropped_at_start: u64,
-    error: Option<String>,
 }
 
 pub(crate) struct Recorder {
@@ -134,6 +133,8 @@ pub(crate) struct Recorder {
     mcap: bool,
     meta: RecordingMeta,
     active: Option<Active>,
+    /// A recording a write error stopped, shown in status until `record stop`.
+    failed: Option<RecordingStatus>,
     report: RecorderReport,
 }
 
@@ -157,6 +158,7 @@ impl Recorder {
             mcap,
             meta,
             active: None,
+            failed: None,
             report: RecorderReport::default(),
         };
         std::thread::Builder::new()
@@ -184,10 +186,9 @@ impl Recorder {
             if last_flush.elapsed() >= FLUSH_EVERY {
                 last_flush = Instant::now();
                 if let Some(a) = self.active.as_mut()
-                    && a.error.is_none()
                     && let Err(e) = a.writer.flush()
                 {
-                    a.error = Some(e.to_string());
+                    self.fail(e);
                 }
             }
             if self.consumer.is_abandoned() && self.consumer.is_empty() {
@@ -203,9 +204,9 @@ impl Recorder {
         }
         // The loop has ended: finish what is being recorded.
         if let Some(a) = self.active.take() {
-            match self.finish(a) {
-                Ok(s) => self.report.finished_at_shutdown.push(s),
-                Err(e) => self.report.errors.push(e.to_string()),
+            // An error is logged and in `errors` already.
+            if let Ok(s) = self.finish(a) {
+                self.report.finished_at_shutdown.push(s);
             }
         }
         self.view.lock().map(|mut v| v.active = None).ok();
@@ -214,27 +215,90 @@ impl Recorder {
 
     fn take(&mut self, batch: &[TickRecord]) {
         self.report.records_seen += batch.len() as u64;
+        if let Ok(mut view) = self.view.lock() {
+            for r in batch {
+                view.window.push(r);
+            }
+        }
+        for r in batch {
+            self.record(r);
+        }
+        self.show();
+    }
+
+    /// One record into the active recording; after a write error, one more lost.
+    fn record(&mut self, r: &TickRecord) {
+        if let Some(a) = self.active.as_mut() {
+            if let Err(e) = a.writer.write(r) {
+                self.fail(e);
+            }
+        } else if let Some(f) = self.failed.as_mut() {
+            f.lost += 1;
+        }
+    }
+
+    /// The recording's counts, as status shows them.
+    fn show(&self) {
         let Ok(mut view) = self.view.lock() else {
             return;
         };
-        for r in batch {
-            view.window.push(r);
-        }
-        if let Some(a) = self.active.as_mut() {
-            if a.error.is_none() {
-                for r in batch {
-                    if let Err(e) = a.writer.write(r) {
-                        a.error = Some(e.to_string());
-                        break;
-                    }
-                }
-            }
+        if let Some(a) = &self.active {
             let dropped = self.board.read().stats.dropped_records - a.dropped_at_start;
             if let Some(st) = view.active.as_mut() {
                 st.records = a.writer.records();
                 st.dropped = dropped;
             }
+        } else if let Some(f) = &self.failed {
+            view.active = Some(f.clone());
         }
+    }
+
+    /// A write error: the recording ends now (whole rows kept, sidecar marked incomplete),
+    /// the log says so at once, and status shows the error and counts what is lost.
+    fn fail(&mut self, e: crate::recording::RecordingError) {
+        let Some(a) = self.active.take() else {
+            return;
+        };
+        let error = e.to_string();
+        let dropped = self.board.read().stats.dropped_records - a.dropped_at_start;
+        let left = a.writer.abort(&error);
+        tracing::error!(
+            path = %left.csv.display(),
+            records = left.records_in_file,
+            lost = left.lost,
+            error = %error,
+            "recording stopped by a write error: {} whole records are in {}, {} lost",
+            left.records_in_file,
+            left.csv.display(),
+            left.lost
+        );
+        if let Some(s) = &left.sidecar_error {
+            tracing::warn!("the sidecar of {} was not updated: {s}", left.csv.display());
+        }
+        self.report.errors.push(error.clone());
+        let status = RecordingStatus {
+            path: left.csv,
+            records: left.records_in_file,
+            dropped,
+            error: Some(error),
+            lost: left.lost,
+        };
+        if let Ok(mut v) = self.view.lock() {
+            v.active = Some(status.clone());
+        }
+        self.failed = Some(status);
+    }
+
+    /// The refusal that reports a recording a write error stopped.
+    fn failure(f: &RecordingStatus) -> Refusal {
+        Refusal::Failed(format!(
+            "recording {} was stopped by a write error: {}; {} whole records are in the file, \
+             {} records were lost",
+            f.path.display(),
+            f.error.as_deref().unwrap_or("?"),
+            f.records,
+            f.lost
+        ))
     }
 
     fn handle(&mut self, msg: RecorderMsg) {
@@ -244,10 +308,13 @@ impl Recorder {
             }
             RecorderMsg::Stop { reply } => {
                 let result = match self.active.take() {
-                    None => Err(Refusal::WrongState {
-                        state: "not recording".into(),
-                        reason: "no recording is active: `record start` first".into(),
-                    }),
+                    None => match self.failed.take() {
+                        Some(f) => Err(Self::failure(&f)),
+                        None => Err(Refusal::WrongState {
+                            state: "not recording".into(),
+                            reason: "no recording is active: `record start` first".into(),
+                        }),
+                    },
                     Some(a) => self.finish(a),
                 };
                 if let Ok(mut v) = self.view.lock() {
@@ -268,6 +335,15 @@ impl Recorder {
                 ),
             });
         }
+        if let Some(f) = &self.failed {
+            return Err(Refusal::WrongState {
+                state: "recording failed".into(),
+                reason: format!(
+                    "{}; `record stop` to acknowledge it first",
+                    Self::failure(f)
+                ),
+            });
+        }
         // Stamped now: the wall clock of this recording's start.
         let meta = RecordingMeta::new(
             self.meta.controllers.clone(),
@@ -282,41 +358,48 @@ impl Recorder {
                 path: path.clone(),
                 records: 0,
                 dropped: 0,
+                error: None,
+                lost: 0,
             });
         }
         self.active = Some(Active {
             writer,
             dropped_at_start,
-            error: None,
         });
         Ok(path)
     }
 
     /// Drains what the loop has pushed so far into the recording, then flushes and fsyncs it.
     fn finish(&mut self, a: Active) -> Result<RecordingSummary, Refusal> {
-        let mut a = a;
+        self.active = Some(a);
         while let Ok(r) = self.consumer.pop() {
             self.report.records_seen += 1;
             if let Ok(mut v) = self.view.lock() {
                 v.window.push(&r);
             }
-            if a.error.is_none()
-                && let Err(e) = a.writer.write(&r)
-            {
-                a.error = Some(e.to_string());
-            }
+            self.record(&r);
         }
+        // A last flush that fails is a write error like any other (the rows are counted).
+        if let Some(a) = self.active.as_mut()
+            && let Err(e) = a.writer.flush()
+        {
+            self.fail(e);
+        }
+        let Some(a) = self.active.take() else {
+            let f = self.failed.take();
+            return Err(
+                f.map_or(Refusal::Failed("the recording failed".into()), |f| {
+                    Self::failure(&f)
+                }),
+            );
+        };
         let dropped = self.board.read().stats.dropped_records - a.dropped_at_start;
-        let path = a.writer.csv_path().to_path_buf();
-        let files = a.writer.finish();
-        if let Some(e) = a.error {
+        let files = a.writer.finish().map_err(|e| {
+            let e = e.to_string();
+            tracing::error!(error = %e, "recording not finished: {e}");
             self.report.errors.push(e.clone());
-            return Err(Refusal::Failed(format!(
-                "recording {} is incomplete: {e}",
-                path.display()
-            )));
-        }
-        let files = files.map_err(|e| Refusal::Failed(e.to_string()))?;
+            Refusal::Failed(e)
+        })?;
         Ok(RecordingSummary {
             path: files.csv,
             mcap: files.mcap,

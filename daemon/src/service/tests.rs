@@ -3,7 +3,6 @@
 //! recordings, a panicking loop. The same flows through a real `eha-sim` process are in
 //! `daemon/tests/service_*.rs`.
 
-use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -96,7 +95,7 @@ fn operator_requests_move_through_the_lifecycle() {
         other => panic!("{other:?}"),
     }
 
-    let path = api.record_start(Some(Path::new("flow.csv"))).unwrap();
+    let path = api.record_start(Some("flow")).unwrap();
     assert_eq!(path, dir.path().join("flow.csv"));
     assert!(matches!(
         api.record_start(None),
@@ -180,7 +179,8 @@ fn shutdown_finishes_the_active_recording() {
         finished.last_tick - finished.first_tick + 1,
         finished.records
     );
-    assert_eq!(report.stats.ticks, finished.last_tick + 1);
+    // The last row is the final safe write, at the tick after the last period.
+    assert_eq!(finished.last_tick, report.stats.ticks);
     assert!(finished.mcap.as_ref().unwrap().exists());
     let csv = std::fs::read_to_string(&path).unwrap();
     assert_eq!(csv.lines().count() as u64, finished.records + 1);

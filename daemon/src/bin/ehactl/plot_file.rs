@@ -32,7 +32,12 @@ fn title(file: &Path, records: &[eha_daemon::telemetry::TickRecord]) -> String {
 }
 
 pub fn plot(file: &Path, out: Option<&Path>, heading: Option<&str>) -> Result<(), String> {
-    let mut records = recording::read_csv(file).map_err(|e| e.to_string())?;
+    let got = recording::read_csv_tolerant(file).map_err(|e| e.to_string())?;
+    // A crash while recording leaves a cut last row: plot the whole ones, and say so.
+    if let Some(why) = &got.truncated {
+        eprintln!("ehactl: warning: {why}");
+    }
+    let mut records = got.records;
     let Some(first) = records.first().copied() else {
         return Err(format!("{}: no records to plot", file.display()));
     };

@@ -73,6 +73,14 @@ pub fn status(s: &Value) -> String {
         text(sch, "policy")
     ));
     out.push(match s.get("recording").filter(|r| !r.is_null()) {
+        Some(r) if r["error"].is_string() => format!(
+            "recording   STOPPED BY A WRITE ERROR: {} ({} records in {}, {} lost; \
+             `ehactl record stop` to acknowledge)",
+            text(r, "error"),
+            int(r, "records"),
+            text(r, "path"),
+            int(r, "lost")
+        ),
         Some(r) => format!(
             "recording   {} ({} records, {} dropped)",
             text(r, "path"),
