@@ -116,3 +116,56 @@ fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
     ok(&d, &["shutdown"]);
     d.wait_exit();
 }
+
+/// Waits until the daemon's log contains `what` (a hang guard, not a measurement).
+fn wait_log(d: &Daemon, what: &str) -> String {
+    let start = Instant::now();
+    loop {
+        let log = d.log_text();
+        if log.contains(what) {
+            return log;
+        }
+        assert!(start.elapsed() < PATIENCE, "no {what:?} in the log:\n{log}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn each_trip_is_logged_when_it_happens_and_listed_by_status_and_trips() {
+    let mut d = start(&Options::default());
+    let mut ticks = Vec::new();
+    for _ in 0..2 {
+        ok(&d, &["arm"]);
+        ok(&d, &["estop"]);
+        let s = wait_fault(&d);
+        let tick = s["trip"]["tick"].as_u64().unwrap();
+        // Logged while the daemon runs, with its fields (journald gets them as fields).
+        let log = wait_log(&d, &format!("trip at tick {tick}"));
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!("trip at tick {tick}")))
+            .unwrap();
+        assert!(line.contains("reason=e_stop"), "{line}");
+        assert!(line.contains(&format!("tick={tick}")), "{line}");
+        ticks.push(tick);
+        ok(&d, &["reset"]);
+    }
+    let recent = status(&d)["recent_trips"].clone();
+    let listed: Vec<u64> = recent
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["tick"].as_u64().unwrap())
+        .collect();
+    assert_eq!(listed, ticks, "{recent}");
+    let json: serde_json::Value = serde_json::from_str(&ok(&d, &["trips", "--json"])).unwrap();
+    assert_eq!(json, recent);
+    let human = ok(&d, &["trips"]);
+    assert_eq!(human.lines().count(), 2, "{human}");
+    assert!(
+        human.lines().all(|l| l.starts_with("e_stop at tick")),
+        "{human}"
+    );
+    ok(&d, &["shutdown"]);
+    d.wait_exit();
+}

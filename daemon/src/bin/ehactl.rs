@@ -72,6 +72,8 @@ enum Verb {
     Record(RecordVerb),
     /// Loop statistics: lateness histogram, overruns, per-tick compute, trips.
     Stats,
+    /// The last trips, oldest first, with tick, reason and measured values.
+    Trips,
     /// Safe state, finish recordings and stop the daemon.
     Shutdown,
     /// Draw a recording (CSV) as the thesis-style figure (SVG).
@@ -336,7 +338,8 @@ fn reference(kind: &ReferenceKind) -> Result<ReferenceConfig, Failure> {
 /// The protocol request of a verb (`None` for verbs handled here: plot, watch).
 fn command(verb: &Verb) -> Result<Option<Command>, Failure> {
     Ok(Some(match verb {
-        Verb::Status => Command::Status,
+        // The trips come with the status (`recent_trips`): no request of their own.
+        Verb::Status | Verb::Trips => Command::Status,
         Verb::Stats => Command::Stats,
         Verb::Arm => Command::Arm,
         Verb::Disarm => Command::Disarm,
@@ -407,6 +410,18 @@ fn run(cli: &Cli) -> Result<(), Failure> {
     };
     let mut client = connect(cli)?;
     let value = client.call(&cmd).map_err(|e| from_client(cmd.name(), e))?;
+    if let Verb::Trips = cli.verb {
+        let trips = &value["recent_trips"];
+        if cli.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(trips).unwrap_or_default()
+            );
+        } else {
+            println!("{}", show::trips(trips));
+        }
+        return Ok(());
+    }
     if cli.json {
         println!(
             "{}",

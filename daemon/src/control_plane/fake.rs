@@ -120,6 +120,7 @@ impl ServiceApi for Fake {
                 error: None,
                 lost: 0,
             }),
+            recent_trips: Vec::new(),
         }
     }
 

@@ -133,6 +133,10 @@ pub struct Status {
     pub reference_kind: String,
     pub scheduling: Scheduling,
     pub recording: Option<RecordingStatus>,
+    /// The last trips, oldest first (at most `trip_log::HISTORY`), as logged when they
+    /// happened.
+    #[serde(default)]
+    pub recent_trips: Vec<Trip>,
 }
 
 /// Loop statistics, as `ehactl stats` shows them.

@@ -58,6 +58,8 @@ pub struct ServiceHandle {
     pub(crate) controller_names: Vec<&'static str>,
     pub(crate) scheduling: Arc<OnceLock<Scheduling>>,
     pub(crate) recording_dir: PathBuf,
+    /// The last trips, kept by the trip log thread.
+    pub(crate) trip_history: super::trip_log::History,
     pub(crate) reply_timeout: Duration,
 }
 
@@ -326,6 +328,11 @@ impl ServiceApi for ServiceHandle {
                 memory_locked: false,
             }),
             recording,
+            recent_trips: self
+                .trip_history
+                .lock()
+                .map(|h| h.iter().cloned().collect())
+                .unwrap_or_default(),
         }
     }
 

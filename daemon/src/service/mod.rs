@@ -11,6 +11,7 @@
 pub mod api;
 mod handle;
 mod recorder;
+mod trip_log;
 
 #[cfg(test)]
 mod tests;
@@ -158,6 +159,8 @@ pub struct Service {
     stop: Arc<AtomicBool>,
     loop_thread: JoinHandle<LoopEnd>,
     recorder: JoinHandle<RecorderReport>,
+    trip_log: JoinHandle<()>,
+    trip_log_done: Arc<AtomicBool>,
     sim: Option<SimProcess>,
     /// The work directory the service made itself (removed at the end).
     own_work_dir: Option<PathBuf>,
@@ -308,6 +311,16 @@ impl Service {
             })
             .map_err(io("start the loop thread"))?;
 
+        let trip_history = trip_log::History::default();
+        let trip_log_done = Arc::new(AtomicBool::new(false));
+        let trip_log = trip_log::spawn(
+            board.clone(),
+            limits,
+            names.clone(),
+            trip_history.clone(),
+            trip_log_done.clone(),
+        )
+        .map_err(io("start the trip log thread"))?;
         let handle = Arc::new(ServiceHandle {
             board,
             heartbeat: heartbeat.clone(),
@@ -330,6 +343,7 @@ impl Service {
             controller_names: names,
             scheduling: sched,
             recording_dir: PathBuf::from(&config.recording.dir),
+            trip_history,
             reply_timeout: reply_timeout(&config, period),
         });
         tracing::info!(
@@ -343,6 +357,8 @@ impl Service {
             stop,
             loop_thread,
             recorder,
+            trip_log,
+            trip_log_done,
             sim: None,
             own_work_dir: None,
             _dma_guard: dma_guard,
@@ -377,6 +393,9 @@ impl Service {
         // Whatever the loop did, no more requests reach it.
         self.stop.store(true, Ordering::Release);
         let end = end?;
+        // The loop's last word is on the board: the trip log reads it once more and ends.
+        self.trip_log_done.store(true, Ordering::Release);
+        let _ = self.trip_log.join();
         let mut sim = self.sim;
         if let Some(sim) = sim.as_mut()
             && let Some(status) = sim.finish(Duration::from_secs(3))

@@ -31,6 +31,19 @@ fn trip(v: &Value) -> Option<String> {
     ))
 }
 
+/// `ehactl trips`: one line per trip, oldest first.
+pub fn trips(list: &Value) -> String {
+    let lines: Vec<String> = list
+        .as_array()
+        .map(|a| a.iter().filter_map(trip).collect())
+        .unwrap_or_default();
+    if lines.is_empty() {
+        "no trips".into()
+    } else {
+        lines.join("\n")
+    }
+}
+
 pub fn status(s: &Value) -> String {
     let mut out = Vec::new();
     let estop = if s["estop_latched"].as_bool() == Some(true) {
