@@ -337,6 +337,19 @@ impl SimMode {
     }
 }
 
+/// What `ehad serve` does once the simulator is found dead (after the backend-error trip).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PeerLossPolicy {
+    /// Stop in order (safe state, recordings finished) and exit non-zero, so that systemd's
+    /// `Restart=on-failure` starts daemon and simulator afresh. The default: nothing is
+    /// left half-connected.
+    #[default]
+    Exit,
+    /// Stay up in fault (reset refused while the simulator is gone), for inspection.
+    Fault,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimBackendConfig {
@@ -350,6 +363,9 @@ pub struct SimBackendConfig {
     /// How long a lockstep wait polls shared memory before it blocks on the wake-up event [us];
     /// 0 blocks at once (no CPU spent, slower round trips).
     pub spin_us: u64,
+    /// `exit` (default) or `fault`: see [`PeerLossPolicy`].
+    #[serde(default)]
+    pub on_peer_loss: PeerLossPolicy,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

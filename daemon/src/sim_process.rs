@@ -148,6 +148,40 @@ impl SimProcess {
     }
 }
 
+impl SimProcess {
+    /// The child's pid while it has not been reaped.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+}
+
+/// Whether the child `pid` has exited, without reaping it (`waitid` with `WNOWAIT`, so that
+/// [`SimProcess::finish`] still gets its status): how it ended, if it did. One system call;
+/// for a watcher thread, not the loop.
+pub fn peek_exit(pid: u32) -> Option<String> {
+    // SAFETY: a zeroed siginfo_t is a valid out-parameter for waitid.
+    let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };
+    // SAFETY: waitid on our own child with a valid siginfo pointer; WNOWAIT leaves it waitable.
+    let rc = unsafe {
+        libc::waitid(
+            libc::P_PID,
+            pid as libc::id_t,
+            &mut info,
+            libc::WEXITED | libc::WNOHANG | libc::WNOWAIT,
+        )
+    };
+    // SAFETY: after a successful waitid the pid and status fields are set (pid 0: no change).
+    let (who, status) = unsafe { (info.si_pid(), info.si_status()) };
+    if rc != 0 || who == 0 {
+        return None;
+    }
+    Some(match info.si_code {
+        libc::CLD_EXITED => format!("exited with status {status}"),
+        libc::CLD_KILLED | libc::CLD_DUMPED => format!("killed by signal {status}"),
+        _ => "ended".to_string(),
+    })
+}
+
 impl Drop for SimProcess {
     fn drop(&mut self) {
         if let Some(mut child) = self.child.take() {

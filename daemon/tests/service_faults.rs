@@ -319,3 +319,47 @@ fn a_killed_simulator_is_a_backend_error_that_persists() {
     let report = service.wait().unwrap();
     assert_eq!(report.trip.unwrap().reason, TripReason::BackendError);
 }
+
+#[test]
+fn a_dead_simulator_is_noticed_within_a_period_in_lockstep_and_the_service_stops() {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let instance = unique("dead");
+    let mut config = lockstep_config(&dir, &instance);
+    // Only the liveness watch can notice it before the hang guard gives up: a sample timeout
+    // of 5 min would not.
+    config.backend.sim.sample_timeout_ms = 300_000;
+    config.backend.sim.peer_timeout_ms = 600_000;
+    config.backend.sim.on_peer_loss = eha_config::PeerLossPolicy::Exit;
+    let mut sim = Sim::start(&dir, &config, &[]);
+    let (service, api) = serve(&config);
+    api.record_start(Some("dead")).unwrap();
+    api.arm().unwrap();
+    api.set_reference(sine()).unwrap();
+    until(&api, "the pump at work", |s| s.tick >= 500);
+    sim.kill();
+    // The service stops by itself (exit policy): wait for it off this thread, with a guard.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(service.wait());
+    });
+    let report = rx
+        .recv_timeout(std::time::Duration::from_secs(120))
+        .expect("the service stopped by itself after the simulator died")
+        .unwrap();
+    assert!(report.peer_lost, "{report}");
+    let trip = report.trip.clone().or(report.last_trip.clone()).unwrap();
+    assert_eq!(trip.reason, TripReason::BackendError, "{trip:?}");
+    let rows = read_csv(&report.recordings[0].path);
+    let last_good = rows
+        .iter()
+        .filter(|r| r.y.is_finite())
+        .map(|r| r.k)
+        .max()
+        .unwrap();
+    // Noticed at the first period the simulator did not serve, made safe in it.
+    assert!(
+        trip.tick > last_good && trip.tick <= last_good + 2,
+        "{trip:?}, last good {last_good}"
+    );
+    assert!(trip.safe_at_tick <= trip.tick + 1, "{trip:?}");
+}

@@ -101,6 +101,7 @@ fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
     let mut d = start(&Options {
         own_sim: true,
         sample_timeout_ms: Some(300),
+        on_peer_loss: Some(eha_config::PeerLossPolicy::Fault),
         ..Options::default()
     });
     ok(&d, &["arm"]);
@@ -168,4 +169,73 @@ fn each_trip_is_logged_when_it_happens_and_listed_by_status_and_trips() {
     );
     ok(&d, &["shutdown"]);
     d.wait_exit();
+}
+
+/// The children of process `pid` (all its threads').
+fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .flatten()
+    {
+        let text = std::fs::read_to_string(task.path().join("children")).unwrap_or_default();
+        out.extend(
+            text.split_whitespace()
+                .filter_map(|p| p.parse::<u32>().ok()),
+        );
+    }
+    out
+}
+
+#[test]
+fn a_killed_spawned_simulator_in_real_time_is_a_backend_error_and_ehad_exits_non_zero() {
+    let mut d = start(&Options {
+        realtime: true,
+        ..Options::default()
+    });
+    ok(&d, &["arm"]);
+    ok(
+        &d,
+        &[
+            "reference",
+            "set",
+            "sine",
+            "--amplitude",
+            "0.005",
+            "--freq",
+            "1",
+        ],
+    );
+    ok(&d, &["record", "start", "--name", "blind"]);
+    let before = status(&d)["tick"].as_u64().unwrap();
+    d.wait_heartbeat_past(before + 300);
+    let sims = children(d.child.id());
+    assert_eq!(sims.len(), 1, "ehad's children: {sims:?}");
+    harness::signal(sims[0], libc::SIGKILL);
+    // Restart=on-failure needs a non-zero exit; the hang guard is wait_exit's.
+    let exit = d.wait_exit();
+    assert!(!exit.success(), "ehad exited {exit}:\n{}", d.log_text());
+    let log = d.log_text();
+    assert!(log.contains("is gone"), "{log}");
+    let line = log
+        .lines()
+        .find(|l| l.contains("trip at tick"))
+        .unwrap_or_else(|| panic!("no trip logged:\n{log}"));
+    // Before the stale-sample check could trip: the watcher noticed it first.
+    assert!(line.contains("reason=backend_error"), "{line}");
+    // Periods driven on the last sample before the trip (stale sample_seq), for the record.
+    let rows = eha_daemon::recording::read_csv(&d.recordings.join("blind.csv")).unwrap();
+    let last_fresh = rows
+        .windows(2)
+        .filter(|w| w[1].sample_seq != w[0].sample_seq)
+        .map(|w| w[1].k)
+        .max()
+        .unwrap();
+    let tick: u64 = line
+        .split("trip at tick ")
+        .nth(1)
+        .and_then(|s| s.split(':').next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap();
+    println!("trip at tick {tick}, last fresh sample at tick {last_fresh}");
 }

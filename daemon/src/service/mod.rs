@@ -10,6 +10,7 @@
 
 pub mod api;
 mod handle;
+mod peer_loss;
 mod recorder;
 mod trip_log;
 
@@ -109,6 +110,8 @@ pub struct ServiceReport {
     pub recordings: Vec<RecordingSummary>,
     pub recorder_errors: Vec<String>,
     pub uptime_s: f64,
+    /// The simulator died while the service ran (`ehad serve` then exits non-zero).
+    pub peer_lost: bool,
 }
 
 impl std::fmt::Display for ServiceReport {
@@ -130,6 +133,9 @@ impl std::fmt::Display for ServiceReport {
                 r.records,
                 r.dropped
             )?;
+        }
+        if self.peer_lost {
+            write!(f, "; THE SIMULATOR DIED")?;
         }
         for e in &self.recorder_errors {
             write!(f, "; RECORDING ERROR: {e}")?;
@@ -162,6 +168,8 @@ pub struct Service {
     trip_log: JoinHandle<()>,
     trip_log_done: Arc<AtomicBool>,
     sim: Option<SimProcess>,
+    /// Set when the service watches its simulator (`Service::start`).
+    peer: Option<Arc<peer_loss::PeerLoss>>,
     /// The work directory the service made itself (removed at the end).
     own_work_dir: Option<PathBuf>,
     _dma_guard: Option<rt::DmaLatencyGuard>,
@@ -225,8 +233,27 @@ impl Service {
         let config_path = work_dir.join("config.toml");
         std::fs::write(&config_path, config.to_toml_string())
             .map_err(io(format!("write {}", config_path.display())))?;
-        let (sim, rig) = run::connect_rig(&config, &config_path, opts.sim_bin.as_deref())?;
+        let (sim, mut rig) = run::connect_rig(&config, &config_path, opts.sim_bin.as_deref())?;
+        // A dead simulator is noticed within a period by a watcher off the loop thread.
+        let peer = peer_loss::PeerLoss::new(config.backend.sim.on_peer_loss);
+        let instance = config.backend.sim.instance.clone();
+        let on_gone = {
+            let peer = peer.clone();
+            Box::new(move || peer.on_gone(&instance))
+        };
+        // The simulator we spawned: its exit is known at once (iceoryx2 is slower to tell).
+        let child = sim.as_ref().and_then(SimProcess::pid);
+        let dead = Box::new(move || {
+            child
+                .and_then(crate::sim_process::peek_exit)
+                .inspect(|how| tracing::error!("eha-sim (pid {}) {how}", child.unwrap_or(0)))
+                .is_some()
+        });
+        rig.watch_peer(Duration::from_secs_f64(config.period()), dead, on_gone)
+            .map_err(|e| RunError::Rig(format!("watching the simulator: {e}")))?;
         let mut service = Self::start_on(rig, config, opts.gains)?;
+        peer.attach(service.stop.clone());
+        service.peer = Some(peer);
         service.sim = sim;
         service.own_work_dir = own.then_some(work_dir);
         Ok(service)
@@ -360,6 +387,7 @@ impl Service {
             trip_log,
             trip_log_done,
             sim: None,
+            peer: None,
             own_work_dir: None,
             _dma_guard: dma_guard,
             started: Instant::now(),
@@ -420,6 +448,7 @@ impl Service {
             recordings: rec.finished_at_shutdown,
             recorder_errors: rec.errors,
             uptime_s: self.started.elapsed().as_secs_f64(),
+            peer_lost: self.peer.as_ref().is_some_and(|p| p.lost()),
         };
         tracing::info!("service stopped: {report}");
         Ok(report)

@@ -49,6 +49,8 @@ pub fn lockstep_config(dir: &Path, instance: &str) -> Config {
     c.backend.sim.instance = instance.to_string();
     // A killed simulator is noticed after this long (a lockstep read waits for the sample).
     c.backend.sim.sample_timeout_ms = 300;
+    // The fault tests look at the service after the simulator died: it stays up in fault.
+    c.backend.sim.on_peer_loss = eha_config::PeerLossPolicy::Fault;
     c.control_loop.cpu = None;
     c.recording.dir = dir.display().to_string();
     c.recording.mcap = false;

@@ -1,5 +1,7 @@
 //! [`ShmRig`]: the client side of the protocol in [`protocol`](super::protocol).
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -14,7 +16,7 @@ use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe};
 
 use super::error::{Channel, InstanceName, IpcCause, ShmError};
 use super::protocol::{self, ServiceNames, ShmMode, ShmService};
-use super::wait;
+use super::{liveness, wait};
 use crate::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
 use crate::{
     ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, TruthState,
@@ -66,6 +68,12 @@ type Sub<T> = Subscriber<ShmService, T, ()>;
 /// `read`, `write`, `write_safe` and `truth` neither allocate nor log; only their error paths
 /// (a timeout's check whether the simulator is still alive) may allocate.
 pub struct ShmRig {
+    /// Dropped first: stops the watcher before the ports go.
+    peer_watch: Option<liveness::PeerWatch>,
+    /// Raised by the watcher when the simulator is dead or gone.
+    peer_gone: Arc<AtomicBool>,
+    /// Longest single blocking wait in lockstep, so that `peer_gone` is looked at.
+    peer_slice: Duration,
     cfg: ShmConfig,
     instance: InstanceName,
     state: LifecycleState,
@@ -215,6 +223,9 @@ impl ShmRig {
         })?;
         let sample_wait = wait::HybridWait::new(cfg.spin.min(cfg.sample_timeout));
         Ok(ShmRig {
+            peer_watch: None,
+            peer_gone: Arc::new(AtomicBool::new(false)),
+            peer_slice: Duration::MAX,
             cfg,
             instance,
             state: LifecycleState::Unconfigured,
@@ -321,6 +332,11 @@ impl ShmRig {
             if let Some(msg) = self.take_sample(expected, skip_others)? {
                 return Ok(msg);
             }
+            if self.peer_gone.load(Ordering::Acquire) {
+                return Err(ShmError::SimulatorGone {
+                    instance: self.instance,
+                });
+            }
             // Taken apart so the poll can borrow the rest of `self` mutably.
             let listener = &self.sample_wake;
             let mut poll = || {
@@ -344,7 +360,11 @@ impl ShmRig {
                 return Err(self.timeout_or_gone(expected));
             }
             self.blocked_waits += 1;
-            match self.sample_wake.timed_wait(|_| {}, deadline - now) {
+            // In slices, so that the watcher's flag is seen within one.
+            match self
+                .sample_wake
+                .timed_wait(|_| {}, (deadline - now).min(self.peer_slice))
+            {
                 // A signal for the daemon: keep waiting until the deadline, the daemon checks
                 // its own flags when `read` returns.
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
@@ -398,15 +418,41 @@ impl ShmRig {
     /// Reclaims dead nodes of the sample service, then checks that a simulator still
     /// publishes samples and listens for commands. Allocates; not for the hot path.
     pub fn simulator_alive(&self) -> bool {
-        self.sample_service.try_cleanup_dead_nodes();
-        self.command_board.try_cleanup_dead_nodes();
-        self.sample_service.dynamic_config().number_of_publishers() > 0
-            && self.command_board.dynamic_config().number_of_readers() > 0
-            && self
-                .command_wake_service
-                .dynamic_config()
-                .number_of_listeners()
-                > 0
+        peer_alive(
+            &self.sample_service,
+            &self.command_board,
+            &self.command_wake_service,
+        )
+    }
+
+    /// Watches the simulator from a thread of its own every `interval` (one control period
+    /// is right): once it is dead or gone, `read` fails with `SimulatorGone` at its next call
+    /// (a lockstep wait looks every `interval`) and `on_gone` runs on the watcher thread.
+    /// `dead` is asked first at every look (e.g. whether a spawned simulator process has
+    /// exited, which is known at once; iceoryx2 reclaims a dead node only later). The loop
+    /// thread pays one atomic load per `read`.
+    pub fn watch_peer(
+        &mut self,
+        interval: Duration,
+        dead: Box<dyn FnMut() -> bool + Send>,
+        on_gone: Box<dyn FnOnce() + Send>,
+    ) -> Result<(), ShmError> {
+        let watch = liveness::spawn(
+            self.instance,
+            self.cfg.mode,
+            interval,
+            self.peer_gone.clone(),
+            dead,
+            on_gone,
+        )?;
+        self.peer_slice = interval.max(Duration::from_micros(100));
+        self.peer_watch = Some(watch);
+        Ok(())
+    }
+
+    /// Whether the watcher found the simulator gone.
+    pub fn peer_gone(&self) -> bool {
+        self.peer_gone.load(Ordering::Acquire)
     }
 
     fn require(
@@ -446,6 +492,19 @@ impl ShmRig {
             }
         }
     }
+}
+
+/// Dead nodes reclaimed, then: does a simulator still publish samples and listen for commands?
+fn peer_alive(
+    sample: &publish_subscribe::PortFactory<ShmService, SampleMsg, ()>,
+    command: &blackboard::PortFactory<ShmService, u64>,
+    command_wake: &event::PortFactory<ShmService>,
+) -> bool {
+    sample.try_cleanup_dead_nodes();
+    command.try_cleanup_dead_nodes();
+    sample.dynamic_config().number_of_publishers() > 0
+        && command.dynamic_config().number_of_readers() > 0
+        && command_wake.dynamic_config().number_of_listeners() > 0
 }
 
 /// What [`take_sample_from`] found in the queue.
@@ -530,7 +589,7 @@ fn validate(cfg: &ShmConfig, instance: InstanceName) -> Result<(), ShmError> {
 }
 
 /// The five services of an instance, opened with the simulator's QoS.
-struct Services {
+pub(super) struct Services {
     command: blackboard::PortFactory<ShmService, u64>,
     command_wake: event::PortFactory<ShmService>,
     sample: publish_subscribe::PortFactory<ShmService, SampleMsg, ()>,
@@ -538,14 +597,14 @@ struct Services {
     sample_wake: event::PortFactory<ShmService>,
 }
 
-enum OpenOutcome {
+pub(super) enum OpenOutcome {
     /// Not (yet) served: keep waiting.
     Absent,
     Failed(ShmError),
 }
 
 impl Services {
-    fn open(
+    pub(super) fn open(
         node: &Node<ShmService>,
         names: &ServiceNames,
         instance: InstanceName,
@@ -588,6 +647,12 @@ impl Services {
             truth,
             sample_wake,
         })
+    }
+
+    /// Reclaims dead nodes, then checks that a simulator still publishes samples and listens
+    /// for commands. Allocates; not for the loop thread.
+    pub(super) fn peer_alive(&self) -> bool {
+        peer_alive(&self.sample, &self.command, &self.command_wake)
     }
 
     /// The simulator creates its services first and its ports after: wait for the ports.
@@ -717,6 +782,11 @@ const OPEN_STATES: [LifecycleState; 2] = [LifecycleState::Inactive, LifecycleSta
 impl PositionSensor for ShmRig {
     fn read(&mut self) -> Result<Sample, ShmError> {
         self.require("read", &OPEN_STATES, "configure the rig first")?;
+        if self.peer_gone.load(Ordering::Acquire) {
+            return Err(ShmError::SimulatorGone {
+                instance: self.instance,
+            });
+        }
         match self.cfg.mode {
             ShmMode::Lockstep => {
                 if self.awaiting {
@@ -830,6 +900,8 @@ impl Lifecycle for ShmRig {
 
     /// Any -> finalized: commands zero (real time) and asks the simulator to exit.
     fn shutdown(&mut self) -> Result<(), ShmError> {
+        // The simulator leaves because we tell it to: no longer a loss to report.
+        self.peer_watch = None;
         if self.state == LifecycleState::Finalized {
             return Ok(());
         }

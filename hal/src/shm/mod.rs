@@ -7,9 +7,11 @@
 
 mod client;
 mod error;
+mod liveness;
 pub mod protocol;
 pub mod wait;
 
 pub use client::{ShmConfig, ShmRig};
 pub use error::{Channel, InstanceName, IpcCause, ShmError};
+pub use liveness::PeerWatch;
 pub use protocol::{ServiceNames, ShmMode, ShmService};

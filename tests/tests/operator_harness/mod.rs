@@ -31,6 +31,10 @@ pub struct Options {
     pub sim_faults: Vec<String>,
     /// Extra environment for ehad (NOTIFY_SOCKET, WATCHDOG_USEC, ...).
     pub env: Vec<(String, String)>,
+    /// `backend.sim.on_peer_loss`; None: the shipped default (exit).
+    pub on_peer_loss: Option<eha_config::PeerLossPolicy>,
+    /// Real time instead of lockstep (not with `own_sim`).
+    pub realtime: bool,
 }
 
 #[derive(Debug)]
@@ -60,8 +64,16 @@ pub fn start(opts: &Options) -> Daemon {
     let instance = unique_instance("srv");
 
     let mut config = Config::embedded_default();
-    config.backend.sim.mode = SimMode::Lockstep;
+    config.backend.sim.mode = if opts.realtime {
+        SimMode::Realtime
+    } else {
+        SimMode::Lockstep
+    };
+    assert!(!(opts.realtime && opts.own_sim), "own_sim runs lockstep");
     config.backend.sim.instance = instance.clone();
+    if let Some(p) = opts.on_peer_loss {
+        config.backend.sim.on_peer_loss = p;
+    }
     if let Some(g) = &opts.operator_group {
         config.control.operator_group = g.clone();
     }
@@ -92,7 +104,7 @@ pub fn start(opts: &Options) -> Daemon {
     let mut cmd = Command::new(bin("ehad"));
     cmd.args(["serve", "--config"])
         .arg(&config_path)
-        .args(["--mode", "lockstep"])
+        .args(["--mode", config.backend.sim.mode.name()])
         .arg("--sim-bin")
         .arg(bin("eha-sim"))
         .env("RUST_LOG", "info")

@@ -186,7 +186,9 @@ pub fn main(args: &ServeArgs) -> ExitCode {
     match result {
         // A loop that died (panic) or a failed safe-state write: a failure for systemd's
         // Restart=on-failure. Trips are the supervisor doing its job.
-        Some(Ok(report)) if report.fault.is_some() || report.safe_state_error.is_some() => {
+        Some(Ok(report))
+            if report.fault.is_some() || report.safe_state_error.is_some() || report.peer_lost =>
+        {
             tracing::error!("ehad serve: stopped abnormally: {report}");
             ExitCode::FAILURE
         }
