@@ -189,26 +189,19 @@ fn children(pid: u32) -> Vec<u32> {
 
 #[test]
 fn a_killed_spawned_simulator_in_real_time_is_a_backend_error_and_ehad_exits_non_zero() {
+    // Neither the stale-sample check (100 s) nor the sample timeout (5 min) can notice it
+    // before the hang guard gives up: only the liveness watch can. (Also keeps a loaded
+    // machine, where a real-time simulator misses periods, from tripping the rig first.)
     let mut d = start(&Options {
         realtime: true,
+        stale_periods: Some(100_000),
+        sample_timeout_ms: Some(300_000),
         ..Options::default()
     });
-    ok(&d, &["arm"]);
-    ok(
-        &d,
-        &[
-            "reference",
-            "set",
-            "sine",
-            "--amplitude",
-            "0.005",
-            "--freq",
-            "1",
-        ],
-    );
     ok(&d, &["record", "start", "--name", "blind"]);
     let before = status(&d)["tick"].as_u64().unwrap();
     d.wait_heartbeat_past(before + 300);
+    assert_eq!(status(&d)["lifecycle"], "inactive", "{}", d.log_text());
     let sims = children(d.child.id());
     assert_eq!(sims.len(), 1, "ehad's children: {sims:?}");
     harness::signal(sims[0], libc::SIGKILL);
@@ -217,13 +210,17 @@ fn a_killed_spawned_simulator_in_real_time_is_a_backend_error_and_ehad_exits_non
     assert!(!exit.success(), "ehad exited {exit}:\n{}", d.log_text());
     let log = d.log_text();
     assert!(log.contains("is gone"), "{log}");
+    // How it ended: from the watcher's probe, or when ehad reaped it at the end.
+    assert!(
+        log.contains("killed by signal 9") || log.contains("eha-sim exited: signal: 9"),
+        "{log}"
+    );
     let line = log
         .lines()
         .find(|l| l.contains("trip at tick"))
         .unwrap_or_else(|| panic!("no trip logged:\n{log}"));
-    // Before the stale-sample check could trip: the watcher noticed it first.
     assert!(line.contains("reason=backend_error"), "{line}");
-    // Periods driven on the last sample before the trip (stale sample_seq), for the record.
+    // Periods on the last sample before the trip (sample_seq unchanged), for the record.
     let rows = eha_daemon::recording::read_csv(&d.recordings.join("blind.csv")).unwrap();
     let last_fresh = rows
         .windows(2)
@@ -231,11 +228,5 @@ fn a_killed_spawned_simulator_in_real_time_is_a_backend_error_and_ehad_exits_non
         .map(|w| w[1].k)
         .max()
         .unwrap();
-    let tick: u64 = line
-        .split("trip at tick ")
-        .nth(1)
-        .and_then(|s| s.split(':').next())
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap();
-    println!("trip at tick {tick}, last fresh sample at tick {last_fresh}");
+    println!("{line}\nlast fresh sample at tick {last_fresh}");
 }

@@ -249,7 +249,19 @@ impl Service {
                 .inspect(|how| tracing::error!("eha-sim (pid {}) {how}", child.unwrap_or(0)))
                 .is_some()
         });
-        rig.watch_peer(Duration::from_secs_f64(config.period()), dead, on_gone)
+        // In real time the watcher runs at SCHED_FIFO just below the loop: a safety check a
+        // busy machine could starve would be no check.
+        let priority = (config.backend.sim.mode == SimMode::Realtime)
+            .then(|| (config.control_loop.priority - 1).max(1));
+        let setup = Box::new(move || {
+            rt::prepare_thread(priority, None, &mut rt::RtReport::default());
+        });
+        let hooks = eha_hal::shm::PeerHooks {
+            setup,
+            dead,
+            on_gone,
+        };
+        rig.watch_peer(Duration::from_secs_f64(config.period()), hooks)
             .map_err(|e| RunError::Rig(format!("watching the simulator: {e}")))?;
         let mut service = Self::start_on(rig, config, opts.gains)?;
         peer.attach(service.stop.clone());

@@ -15,8 +15,9 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::{blackboard, event, publish_subscribe};
 
 use super::error::{Channel, InstanceName, IpcCause, ShmError};
+use super::liveness::{self, PeerHooks};
 use super::protocol::{self, ServiceNames, ShmMode, ShmService};
-use super::{liveness, wait};
+use super::wait;
 use crate::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
 use crate::{
     ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, TruthState,
@@ -430,20 +431,15 @@ impl ShmRig {
     /// (a lockstep wait looks every `interval`) and `on_gone` runs on the watcher thread.
     /// `dead` is asked first at every look (e.g. whether a spawned simulator process has
     /// exited, which is known at once; iceoryx2 reclaims a dead node only later). The loop
-    /// thread pays one atomic load per `read`.
-    pub fn watch_peer(
-        &mut self,
-        interval: Duration,
-        dead: Box<dyn FnMut() -> bool + Send>,
-        on_gone: Box<dyn FnOnce() + Send>,
-    ) -> Result<(), ShmError> {
+    /// thread pays one atomic load per `read`. `hooks.setup` runs first on the watcher
+    /// thread (e.g. to give it real-time priority, so a loaded machine cannot starve it).
+    pub fn watch_peer(&mut self, interval: Duration, hooks: PeerHooks) -> Result<(), ShmError> {
         let watch = liveness::spawn(
             self.instance,
             self.cfg.mode,
             interval,
             self.peer_gone.clone(),
-            dead,
-            on_gone,
+            hooks,
         )?;
         self.peer_slice = interval.max(Duration::from_micros(100));
         self.peer_watch = Some(watch);

@@ -19,6 +19,22 @@ use super::client::Services;
 use super::error::{Channel, InstanceName, IpcCause, ShmError};
 use super::protocol::{self, ServiceNames, ShmMode};
 
+/// What the caller adds to the watch; every closure runs on the watcher thread.
+pub struct PeerHooks {
+    /// Runs once, first.
+    pub setup: Box<dyn FnOnce() + Send>,
+    /// Asked at every look, before iceoryx2: true when the simulator is known dead.
+    pub dead: Box<dyn FnMut() -> bool + Send>,
+    /// Runs once the simulator is found dead or gone (after the flag is raised).
+    pub on_gone: Box<dyn FnOnce() + Send>,
+}
+
+impl std::fmt::Debug for PeerHooks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PeerHooks").finish_non_exhaustive()
+    }
+}
+
 /// Node name of the watcher.
 pub const WATCH_NODE_NAME: &str = "eha-hal-shm-watch";
 
@@ -39,15 +55,19 @@ impl Drop for PeerWatch {
 }
 
 /// Starts watching the simulator serving `instance`. `gone` is raised when it is found dead
-/// or departed, then `on_gone` runs (on the watcher thread) and the watcher ends.
+/// or departed, then `hooks.on_gone` runs and the watcher ends.
 pub(super) fn spawn(
     instance: InstanceName,
     mode: ShmMode,
     interval: Duration,
     gone: Arc<AtomicBool>,
-    mut dead: Box<dyn FnMut() -> bool + Send>,
-    on_gone: Box<dyn FnOnce() + Send>,
+    hooks: PeerHooks,
 ) -> Result<PeerWatch, ShmError> {
+    let PeerHooks {
+        setup,
+        mut dead,
+        on_gone,
+    } = hooks;
     let names =
         ServiceNames::new(instance.as_str()).ok_or(ShmError::InvalidInstance { instance })?;
     // Its own node: nothing the watcher touches is shared with the loop thread.
@@ -70,6 +90,7 @@ pub(super) fn spawn(
             let stop = stop.clone();
             move || {
                 let _node = node;
+                setup();
                 while !stop.load(Ordering::Acquire) {
                     std::thread::sleep(interval);
                     if dead() || !services.peer_alive() {

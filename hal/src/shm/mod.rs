@@ -13,5 +13,5 @@ pub mod wait;
 
 pub use client::{ShmConfig, ShmRig};
 pub use error::{Channel, InstanceName, IpcCause, ShmError};
-pub use liveness::PeerWatch;
+pub use liveness::{PeerHooks, PeerWatch};
 pub use protocol::{ServiceNames, ShmMode, ShmService};

@@ -35,6 +35,8 @@ pub struct Options {
     pub on_peer_loss: Option<eha_config::PeerLossPolicy>,
     /// Real time instead of lockstep (not with `own_sim`).
     pub realtime: bool,
+    /// `supervisor.stale_periods`.
+    pub stale_periods: Option<u32>,
 }
 
 #[derive(Debug)]
@@ -73,6 +75,9 @@ pub fn start(opts: &Options) -> Daemon {
     config.backend.sim.instance = instance.clone();
     if let Some(p) = opts.on_peer_loss {
         config.backend.sim.on_peer_loss = p;
+    }
+    if let Some(n) = opts.stale_periods {
+        config.supervisor.stale_periods = n;
     }
     if let Some(g) = &opts.operator_group {
         config.control.operator_group = g.clone();
