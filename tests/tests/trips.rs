@@ -101,6 +101,7 @@ fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
     let mut d = start(&Options {
         own_sim: true,
         sample_timeout_ms: Some(300),
+        on_peer_loss: Some(eha_config::PeerLossPolicy::Fault),
         ..Options::default()
     });
     ok(&d, &["arm"]);
@@ -115,4 +116,117 @@ fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
     assert!(why.contains("persists"), "{why}");
     ok(&d, &["shutdown"]);
     d.wait_exit();
+}
+
+/// Waits until the daemon's log contains `what` (a hang guard, not a measurement).
+fn wait_log(d: &Daemon, what: &str) -> String {
+    let start = Instant::now();
+    loop {
+        let log = d.log_text();
+        if log.contains(what) {
+            return log;
+        }
+        assert!(start.elapsed() < PATIENCE, "no {what:?} in the log:\n{log}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn each_trip_is_logged_when_it_happens_and_listed_by_status_and_trips() {
+    let mut d = start(&Options::default());
+    let mut ticks = Vec::new();
+    for _ in 0..2 {
+        ok(&d, &["arm"]);
+        ok(&d, &["estop"]);
+        let s = wait_fault(&d);
+        let tick = s["trip"]["tick"].as_u64().unwrap();
+        // Logged while the daemon runs, with its fields (journald gets them as fields).
+        let log = wait_log(&d, &format!("trip at tick {tick}"));
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!("trip at tick {tick}")))
+            .unwrap();
+        assert!(line.contains("reason=e_stop"), "{line}");
+        assert!(line.contains(&format!("tick={tick}")), "{line}");
+        ticks.push(tick);
+        ok(&d, &["reset"]);
+    }
+    let recent = status(&d)["recent_trips"].clone();
+    let listed: Vec<u64> = recent
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["tick"].as_u64().unwrap())
+        .collect();
+    assert_eq!(listed, ticks, "{recent}");
+    let json: serde_json::Value = serde_json::from_str(&ok(&d, &["trips", "--json"])).unwrap();
+    assert_eq!(json, recent);
+    let human = ok(&d, &["trips"]);
+    assert_eq!(human.lines().count(), 2, "{human}");
+    assert!(
+        human.lines().all(|l| l.starts_with("e_stop at tick")),
+        "{human}"
+    );
+    ok(&d, &["shutdown"]);
+    d.wait_exit();
+}
+
+/// The children of process `pid` (all its threads').
+fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .flatten()
+    {
+        let text = std::fs::read_to_string(task.path().join("children")).unwrap_or_default();
+        out.extend(
+            text.split_whitespace()
+                .filter_map(|p| p.parse::<u32>().ok()),
+        );
+    }
+    out
+}
+
+#[test]
+fn a_killed_spawned_simulator_in_real_time_is_a_backend_error_and_ehad_exits_non_zero() {
+    // Neither the stale-sample check (100 s) nor the sample timeout (5 min) can notice it
+    // before the hang guard gives up: only the liveness watch can. (Also keeps a loaded
+    // machine, where a real-time simulator misses periods, from tripping the rig first.)
+    let mut d = start(&Options {
+        realtime: true,
+        stale_periods: Some(100_000),
+        sample_timeout_ms: Some(300_000),
+        ..Options::default()
+    });
+    ok(&d, &["record", "start", "--name", "blind"]);
+    let before = status(&d)["tick"].as_u64().unwrap();
+    d.wait_heartbeat_past(before + 300);
+    assert_eq!(status(&d)["lifecycle"], "inactive", "{}", d.log_text());
+    let sims = children(d.child.id());
+    assert_eq!(sims.len(), 1, "ehad's children: {sims:?}");
+    harness::signal(sims[0], libc::SIGKILL);
+    // Restart=on-failure needs a non-zero exit; the hang guard is wait_exit's.
+    let exit = d.wait_exit();
+    assert!(!exit.success(), "ehad exited {exit}:\n{}", d.log_text());
+    let log = d.log_text();
+    assert!(log.contains("is gone"), "{log}");
+    // How it ended: from the watcher's probe, or when ehad reaped it at the end.
+    assert!(
+        log.contains("killed by signal 9") || log.contains("eha-sim exited: signal: 9"),
+        "{log}"
+    );
+    let line = log
+        .lines()
+        .find(|l| l.contains("trip at tick"))
+        .unwrap_or_else(|| panic!("no trip logged:\n{log}"));
+    assert!(line.contains("reason=backend_error"), "{line}");
+    // Periods on the last sample before the trip (sample_seq unchanged), for the record.
+    let rows = eha_daemon::recording::read_csv(&d.recordings.join("blind.csv")).unwrap();
+    let last_fresh = rows
+        .windows(2)
+        .filter(|w| w[1].sample_seq != w[0].sample_seq)
+        .map(|w| w[1].k)
+        .max()
+        .unwrap();
+    println!("{line}\nlast fresh sample at tick {last_fresh}");
 }

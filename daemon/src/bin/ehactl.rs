@@ -77,6 +77,8 @@ enum Verb {
     Record(RecordVerb),
     /// Loop statistics: lateness histogram, overruns, per-tick compute, trips.
     Stats,
+    /// The last trips, oldest first, with tick, reason and measured values.
+    Trips,
     /// Safe state, finish recordings and stop the daemon.
     Shutdown,
     /// Draw a recording (CSV) as the thesis-style figure (SVG).
@@ -193,9 +195,10 @@ enum GainsVerb {
 enum RecordVerb {
     /// Start recording.
     Start {
-        /// The CSV file. Default: a new file in `[recording] dir`.
-        #[arg(long, value_name = "PATH")]
-        path: Option<PathBuf>,
+        /// The recording's name: NAME.csv (.mcap, .meta.json) in the daemon's `[recording]
+        /// dir`; letters, digits, `-`, `_`, `.`, no `/`. Default: a time stamp.
+        #[arg(long, visible_alias = "path", value_name = "NAME")]
+        name: Option<String>,
     },
     /// Stop recording and print what was written.
     Stop,
@@ -340,7 +343,8 @@ fn reference(kind: &ReferenceKind) -> Result<ReferenceConfig, Failure> {
 /// The protocol request of a verb (`None` for verbs handled here: plot, watch).
 fn command(verb: &Verb) -> Result<Option<Command>, Failure> {
     Ok(Some(match verb {
-        Verb::Status => Command::Status,
+        // The trips come with the status (`recent_trips`): no request of their own.
+        Verb::Status | Verb::Trips => Command::Status,
         Verb::Stats => Command::Stats,
         Verb::Arm => Command::Arm,
         Verb::Disarm => Command::Disarm,
@@ -360,12 +364,7 @@ fn command(verb: &Verb) -> Result<Option<Command>, Failure> {
         },
         Verb::Reference(ReferenceVerb::Stop) => Command::ReferenceStop,
         Verb::Gains(GainsVerb::Reload) => Command::GainsReload,
-        Verb::Record(RecordVerb::Start { path }) => Command::RecordStart {
-            path: path
-                .as_ref()
-                .map(|p| absolute("--path", p, false))
-                .transpose()?,
-        },
+        Verb::Record(RecordVerb::Start { name }) => Command::RecordStart { path: name.clone() },
         Verb::Record(RecordVerb::Stop) => Command::RecordStop,
         Verb::Watch { .. } | Verb::Plot { .. } => return Ok(None),
     }))
@@ -461,6 +460,18 @@ fn run(cli: &Cli) -> Result<(), Failure> {
     };
     let mut client = connect(cli)?;
     let value = client.call(&cmd).map_err(|e| from_client(cmd.name(), e))?;
+    if let Verb::Trips = cli.verb {
+        let trips = &value["recent_trips"];
+        if cli.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(trips).unwrap_or_default()
+            );
+        } else {
+            println!("{}", show::trips(trips));
+        }
+        return Ok(());
+    }
     if cli.json {
         println!(
             "{}",

@@ -11,7 +11,9 @@
 pub mod api;
 mod files;
 mod handle;
+mod peer_loss;
 mod recorder;
+mod trip_log;
 
 #[cfg(test)]
 mod tests;
@@ -109,6 +111,8 @@ pub struct ServiceReport {
     pub recordings: Vec<RecordingSummary>,
     pub recorder_errors: Vec<String>,
     pub uptime_s: f64,
+    /// The simulator died while the service ran (`ehad serve` then exits non-zero).
+    pub peer_lost: bool,
 }
 
 impl std::fmt::Display for ServiceReport {
@@ -130,6 +134,12 @@ impl std::fmt::Display for ServiceReport {
                 r.records,
                 r.dropped
             )?;
+        }
+        if self.peer_lost {
+            write!(f, "; THE SIMULATOR DIED")?;
+        }
+        for e in &self.recorder_errors {
+            write!(f, "; RECORDING ERROR: {e}")?;
         }
         if let Some(e) = &self.fault {
             write!(f, "; FAULT: {e}")?;
@@ -156,7 +166,11 @@ pub struct Service {
     stop: Arc<AtomicBool>,
     loop_thread: JoinHandle<LoopEnd>,
     recorder: JoinHandle<RecorderReport>,
+    trip_log: JoinHandle<()>,
+    trip_log_done: Arc<AtomicBool>,
     sim: Option<SimProcess>,
+    /// Set when the service watches its simulator (`Service::start`).
+    peer: Option<Arc<peer_loss::PeerLoss>>,
     /// The work directory the service made itself (removed at the end).
     own_work_dir: Option<PathBuf>,
     _dma_guard: Option<rt::DmaLatencyGuard>,
@@ -220,8 +234,39 @@ impl Service {
         let config_path = work_dir.join("config.toml");
         std::fs::write(&config_path, config.to_toml_string())
             .map_err(io(format!("write {}", config_path.display())))?;
-        let (sim, rig) = run::connect_rig(&config, &config_path, opts.sim_bin.as_deref())?;
+        let (sim, mut rig) = run::connect_rig(&config, &config_path, opts.sim_bin.as_deref())?;
+        // A dead simulator is noticed within a period by a watcher off the loop thread.
+        let peer = peer_loss::PeerLoss::new(config.backend.sim.on_peer_loss);
+        let instance = config.backend.sim.instance.clone();
+        let on_gone = {
+            let peer = peer.clone();
+            Box::new(move || peer.on_gone(&instance))
+        };
+        // The simulator we spawned: its exit is known at once (iceoryx2 is slower to tell).
+        let child = sim.as_ref().and_then(SimProcess::pid);
+        let dead = Box::new(move || {
+            child
+                .and_then(crate::sim_process::peek_exit)
+                .inspect(|how| tracing::error!("eha-sim (pid {}) {how}", child.unwrap_or(0)))
+                .is_some()
+        });
+        // In real time the watcher runs at SCHED_FIFO just below the loop: a safety check a
+        // busy machine could starve would be no check.
+        let priority = (config.backend.sim.mode == SimMode::Realtime)
+            .then(|| (config.control_loop.priority - 1).max(1));
+        let setup = Box::new(move || {
+            rt::prepare_thread(priority, None, &mut rt::RtReport::default());
+        });
+        let hooks = eha_hal::shm::PeerHooks {
+            setup,
+            dead,
+            on_gone,
+        };
+        rig.watch_peer(Duration::from_secs_f64(config.period()), hooks)
+            .map_err(|e| RunError::Rig(format!("watching the simulator: {e}")))?;
         let mut service = Self::start_on(rig, config, opts.gains)?;
+        peer.attach(service.stop.clone());
+        service.peer = Some(peer);
         service.sim = sim;
         service.own_work_dir = own.then_some(work_dir);
         Ok(service)
@@ -308,6 +353,16 @@ impl Service {
             })
             .map_err(io("start the loop thread"))?;
 
+        let trip_history = trip_log::History::default();
+        let trip_log_done = Arc::new(AtomicBool::new(false));
+        let trip_log = trip_log::spawn(
+            board.clone(),
+            limits,
+            names.clone(),
+            trip_history.clone(),
+            trip_log_done.clone(),
+        )
+        .map_err(io("start the trip log thread"))?;
         let handle = Arc::new(ServiceHandle {
             board,
             heartbeat: heartbeat.clone(),
@@ -330,6 +385,7 @@ impl Service {
             controller_names: names,
             scheduling: sched,
             recording_dir: PathBuf::from(&config.recording.dir),
+            trip_history,
             reply_timeout: reply_timeout(&config, period),
             safety,
             gains_policy: file_policy(&config, "gains", "gains_dirs"),
@@ -347,7 +403,10 @@ impl Service {
             stop,
             loop_thread,
             recorder,
+            trip_log,
+            trip_log_done,
             sim: None,
+            peer: None,
             own_work_dir: None,
             _dma_guard: dma_guard,
             started: Instant::now(),
@@ -381,6 +440,9 @@ impl Service {
         // Whatever the loop did, no more requests reach it.
         self.stop.store(true, Ordering::Release);
         let end = end?;
+        // The loop's last word is on the board: the trip log reads it once more and ends.
+        self.trip_log_done.store(true, Ordering::Release);
+        let _ = self.trip_log.join();
         let mut sim = self.sim;
         if let Some(sim) = sim.as_mut()
             && let Some(status) = sim.finish(Duration::from_secs(3))
@@ -405,6 +467,7 @@ impl Service {
             recordings: rec.finished_at_shutdown,
             recorder_errors: rec.errors,
             uptime_s: self.started.elapsed().as_secs_f64(),
+            peer_lost: self.peer.as_ref().is_some_and(|p| p.lost()),
         };
         tracing::info!("service stopped: {report}");
         Ok(report)

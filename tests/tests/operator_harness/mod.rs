@@ -35,6 +35,12 @@ pub struct Options {
     pub reference_dirs: Option<Vec<String>>,
     pub gains_dirs: Option<Vec<String>>,
     pub idle_timeout_s: Option<u64>,
+    /// `backend.sim.on_peer_loss`; None: the shipped default (exit).
+    pub on_peer_loss: Option<eha_config::PeerLossPolicy>,
+    /// Real time instead of lockstep (not with `own_sim`).
+    pub realtime: bool,
+    /// `supervisor.stale_periods`.
+    pub stale_periods: Option<u32>,
 }
 
 #[derive(Debug)]
@@ -64,8 +70,19 @@ pub fn start(opts: &Options) -> Daemon {
     let instance = unique_instance("srv");
 
     let mut config = Config::embedded_default();
-    config.backend.sim.mode = SimMode::Lockstep;
+    config.backend.sim.mode = if opts.realtime {
+        SimMode::Realtime
+    } else {
+        SimMode::Lockstep
+    };
+    assert!(!(opts.realtime && opts.own_sim), "own_sim runs lockstep");
     config.backend.sim.instance = instance.clone();
+    if let Some(p) = opts.on_peer_loss {
+        config.backend.sim.on_peer_loss = p;
+    }
+    if let Some(n) = opts.stale_periods {
+        config.supervisor.stale_periods = n;
+    }
     if let Some(g) = &opts.operator_group {
         config.control.operator_group = g.clone();
     }
@@ -105,7 +122,7 @@ pub fn start(opts: &Options) -> Daemon {
     let mut cmd = Command::new(bin("ehad"));
     cmd.args(["serve", "--config"])
         .arg(&config_path)
-        .args(["--mode", "lockstep"])
+        .args(["--mode", config.backend.sim.mode.name()])
         .arg("--sim-bin")
         .arg(bin("eha-sim"))
         .env("RUST_LOG", "info")

@@ -31,6 +31,19 @@ fn trip(v: &Value) -> Option<String> {
     ))
 }
 
+/// `ehactl trips`: one line per trip, oldest first.
+pub fn trips(list: &Value) -> String {
+    let lines: Vec<String> = list
+        .as_array()
+        .map(|a| a.iter().filter_map(trip).collect())
+        .unwrap_or_default();
+    if lines.is_empty() {
+        "no trips".into()
+    } else {
+        lines.join("\n")
+    }
+}
+
 pub fn status(s: &Value) -> String {
     let mut out = Vec::new();
     let estop = if s["estop_latched"].as_bool() == Some(true) {
@@ -73,6 +86,14 @@ pub fn status(s: &Value) -> String {
         text(sch, "policy")
     ));
     out.push(match s.get("recording").filter(|r| !r.is_null()) {
+        Some(r) if r["error"].is_string() => format!(
+            "recording   STOPPED BY A WRITE ERROR: {} ({} records in {}, {} lost; \
+             `ehactl record stop` to acknowledge)",
+            text(r, "error"),
+            int(r, "records"),
+            text(r, "path"),
+            int(r, "lost")
+        ),
         Some(r) => format!(
             "recording   {} ({} records, {} dropped)",
             text(r, "path"),
