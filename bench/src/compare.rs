@@ -117,6 +117,8 @@ pub struct Comparison {
     pub simulated_s: f64,
     pub noise_m: f64,
     pub max_speed_m_s: f64,
+    /// The command saturation of the runs [V] (`actuator.max_volts`).
+    pub max_volts: f64,
     pub freq_amplitude_m: f64,
     pub controllers: Vec<ControllerInfo>,
     pub scenarios: Vec<ScenarioResult>,
@@ -310,6 +312,7 @@ pub fn compare(opts: &CompareOptions) -> Result<Comparison, String> {
         simulated_s,
         noise_m: opts.noise_m,
         max_speed_m_s: opts.base.eha_params().max_speed(),
+        max_volts: opts.base.actuator.max_volts,
         freq_amplitude_m: opts.plan.amplitude,
         controllers: entries
             .iter()

@@ -20,7 +20,10 @@ pub struct Tracking {
     pub settling_time: Option<f64>,
     pub settle_from: Option<f64>,
     pub settle_band: f64,
-    pub max_abs_u: f64,
+    /// max |u| the controller commanded, before the saturation [V] (PLANT.md section 4).
+    pub max_abs_u_commanded: f64,
+    /// max |u| applied (written after the saturation) [V]: at most the limit.
+    pub max_abs_u_applied: f64,
     pub saturated_fraction: f64,
     pub samples: u64,
 }
@@ -29,7 +32,7 @@ pub struct Tracking {
 pub fn tracking(s: &Series, settle_from: Option<f64>, settle_band: f64) -> Tracking {
     let mut m = TrackingMetrics::new();
     for i in 0..s.len() {
-        m.push(s.e[i], s.u[i], s.saturated[i]);
+        m.push(s.e[i], s.u_raw[i], s.u[i], s.saturated[i]);
     }
     let (lo, hi) =
         s.r.iter()
@@ -53,7 +56,8 @@ pub fn tracking(s: &Series, settle_from: Option<f64>, settle_band: f64) -> Track
         settling_time: settling,
         settle_from,
         settle_band,
-        max_abs_u: m.max_abs_command(),
+        max_abs_u_commanded: m.max_abs_commanded(),
+        max_abs_u_applied: m.max_abs_applied(),
         saturated_fraction: m.saturated_fraction(),
         samples: m.n(),
     }
@@ -72,6 +76,7 @@ mod tests {
             y: vec![0.0; n],
             x_true: vec![0.0; n],
             e: e.to_vec(),
+            u_raw: (0..n).map(|i| if i == 2 { -14.5 } else { 1.0 }).collect(),
             u: (0..n).map(|i| if i == 2 { -10.0 } else { 1.0 }).collect(),
             saturated: (0..n).map(|i| i == 2).collect(),
         }
@@ -88,7 +93,8 @@ mod tests {
         assert_relative_eq!(m.max_e_percent_of_travel, 40.0, max_relative = 1e-12);
         // Inside the band for good from t = 0.4 s, counted from 0.15 s.
         assert_relative_eq!(m.settling_time.unwrap(), 0.25, max_relative = 1e-12);
-        assert_eq!(m.max_abs_u, 10.0);
+        assert_eq!(m.max_abs_u_commanded, 14.5);
+        assert_eq!(m.max_abs_u_applied, 10.0);
         assert_relative_eq!(m.saturated_fraction, 1.0 / 6.0);
         assert_eq!(m.samples, 6);
         assert_eq!(tracking(&s, None, 0.0).settling_time, None);

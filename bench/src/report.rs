@@ -152,10 +152,47 @@ fn freq_checks(s: &ScenarioResult, out: &mut Vec<ThesisCheck>) {
     });
 }
 
+/// The thesis plots its control signals (Figs 4.1-4.6 (c)) on +/-10 V axes, the DAC's range:
+/// what reaches the pump is saturated there. Ours: the applied maximum (at most the limit) and,
+/// next to it, what each controller commanded before the saturation (PLANT.md section 4).
+fn command_check(s: &ScenarioResult, max_volts: f64, figs: &str) -> Option<ThesisCheck> {
+    let rows: Vec<_> = measured(s).collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let ours = rows
+        .iter()
+        .map(|(r, t)| {
+            format!(
+                "{} {:.1} / {:.1} V",
+                r.label, t.max_abs_u_commanded, t.max_abs_u_applied
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    // The supervisor clamps to the limit exactly; a hair of rounding is not a violation.
+    let within = rows
+        .iter()
+        .all(|(_, t)| t.max_abs_u_applied <= max_volts * (1.0 + 1e-12));
+    Some(ThesisCheck {
+        scenario: s.id.clone(),
+        claim: format!("{figs} (c): control signal within the DAC's +/-{max_volts} V"),
+        thesis: format!("applied |u| <= {max_volts} V (plot axes)"),
+        ours: format!("max |u| commanded / applied: {ours}"),
+        agrees: Some(within),
+    })
+}
+
 /// The thesis's figures next to ours, for the scenarios that were run.
 pub fn thesis_checks(c: &Comparison) -> Vec<ThesisCheck> {
     let mut out = Vec::new();
     for s in &c.scenarios {
+        match s.id.as_str() {
+            "quasi_step" => out.extend(command_check(s, c.max_volts, "Figs 4.1-4.3")),
+            "sine" => out.extend(command_check(s, c.max_volts, "Figs 4.4-4.6")),
+            "d4" => out.extend(command_check(s, c.max_volts, "D.4 (Figs D.4-D.6)")),
+            _ => {}
+        }
         match s.id.as_str() {
             "quasi_step" => {
                 out.push(axis_check(s, 4e-3, "Figs 4.1-4.3"));
@@ -203,9 +240,9 @@ fn tracking_table(md: &mut String, s: &ScenarioResult) {
     };
     let _ = writeln!(
         md,
-        "| controller | sqrt(sum e^2) [mm] | RMS [mm] | max \\|e\\| [mm] | max \\|e\\| / travel [%] | {settle_head} | max \\|u\\| [V] | saturated [%] | status |"
+        "| controller | sqrt(sum e^2) [mm] | RMS [mm] | max \\|e\\| [mm] | max \\|e\\| / travel [%] | {settle_head} | max \\|u\\| commanded [V] | max \\|u\\| applied [V] | saturated [%] | status |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---|");
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     for r in &s.rows {
         match &r.tracking {
             Some(t) => {
@@ -216,13 +253,14 @@ fn tracking_table(md: &mut String, s: &ScenarioResult) {
                 };
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {} | {:.2} | {settle} | {:.2} | {:.1} | {} |",
+                    "| {} | {} | {} | {} | {:.2} | {settle} | {:.2} | {:.2} | {:.1} | {} |",
                     r.label,
                     mm(t.sqrt_sum_e2),
                     mm(t.rms),
                     mm(t.max_abs_e),
                     t.max_e_percent_of_travel,
-                    t.max_abs_u,
+                    t.max_abs_u_commanded,
+                    t.max_abs_u_applied,
                     100.0 * t.saturated_fraction,
                     status_cell(r)
                 );
@@ -230,7 +268,7 @@ fn tracking_table(md: &mut String, s: &ScenarioResult) {
             None => {
                 let _ = writeln!(
                     md,
-                    "| {} | – | – | – | – | – | – | – | {} |",
+                    "| {} | – | – | – | – | – | – | – | – | {} |",
                     r.label,
                     status_cell(r)
                 );
@@ -245,21 +283,22 @@ const DISTORTED: f64 = 0.3;
 fn freq_tables(md: &mut String, s: &ScenarioResult, c: &Comparison) {
     let _ = writeln!(
         md,
-        "| controller | -3 dB bandwidth | +/-3 dB band | peak [dB] at [rad/s] | max \\|u\\| [V] | saturated [%] | status |"
+        "| controller | -3 dB bandwidth | +/-3 dB band | peak [dB] at [rad/s] | max \\|u\\| commanded [V] | max \\|u\\| applied [V] | saturated [%] | status |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---|");
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---|");
     for r in &s.rows {
         match (&r.frequency, &r.tracking) {
             (Some(f), Some(t)) => {
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {:+.2} at {:.0} | {:.2} | {:.1} | {} |",
+                    "| {} | {} | {} | {:+.2} at {:.0} | {:.2} | {:.2} | {:.1} | {} |",
                     r.label,
                     f.bandwidth,
                     f.band_3db,
                     f.peak_db,
                     f.peak_rad_s,
-                    t.max_abs_u,
+                    t.max_abs_u_commanded,
+                    t.max_abs_u_applied,
                     100.0 * t.saturated_fraction,
                     status_cell(r)
                 );
@@ -267,7 +306,7 @@ fn freq_tables(md: &mut String, s: &ScenarioResult, c: &Comparison) {
             _ => {
                 let _ = writeln!(
                     md,
-                    "| {} | – | – | – | – | – | {} |",
+                    "| {} | – | – | – | – | – | – | {} |",
                     r.label,
                     status_cell(r)
                 );
@@ -411,6 +450,7 @@ mod tests {
     use crate::metrics::Tracking;
 
     fn tracking(rms: f64) -> Tracking {
+        // The commanded maximum grows with the error here so that rows differ.
         Tracking {
             sqrt_sum_e2: rms * 10.0,
             rms,
@@ -419,7 +459,8 @@ mod tests {
             settling_time: Some(0.3),
             settle_from: Some(0.0),
             settle_band: 4e-4,
-            max_abs_u: 10.0,
+            max_abs_u_commanded: 10.0 + rms * 1e4,
+            max_abs_u_applied: 10.0,
             saturated_fraction: 0.05,
             samples: 1000,
         }
@@ -484,6 +525,7 @@ mod tests {
             simulated_s: 5.0,
             noise_m: 1e-5,
             max_speed_m_s: 0.137,
+            max_volts: 10.0,
             freq_amplitude_m: 5e-4,
             controllers: Vec::new(),
             scenarios: vec![d4, freq],
@@ -509,6 +551,21 @@ mod tests {
         let flat = find("flat up to 220");
         assert_eq!(flat.agrees, Some(true), "{flat:?}");
         assert!(flat.ours.contains("> 300 rad/s"), "{flat:?}");
+        // Commanded next to applied: rsmc 10 + 1e-3 * 1e4 = 20 V commanded, 10 V applied.
+        let volts = find("control signal within");
+        assert!(volts.ours.contains("rsmc 20.0 / 10.0 V"), "{volts:?}");
+        assert_eq!(volts.agrees, Some(true), "{volts:?}");
+        let mut over = comparison();
+        over.scenarios[0].rows[0]
+            .tracking
+            .as_mut()
+            .unwrap()
+            .max_abs_u_applied = 10.5;
+        let volts = thesis_checks(&over)
+            .into_iter()
+            .find(|c| c.claim.contains("control signal within"))
+            .unwrap();
+        assert_eq!(volts.agrees, Some(false), "{volts:?}");
     }
 
     #[test]
@@ -518,6 +575,9 @@ mod tests {
         let md = markdown(&c);
         assert!(md.contains("4 runs of `ehad`"), "{md}");
         assert!(md.contains("| rsmc | 10.0000 | 1.0000 | 3.0000 |"), "{md}");
+        // Commanded (20 V) next to applied (10 V).
+        assert!(md.contains("| 0.300 | 20.00 | 10.00 | 5.0 | ok |"), "{md}");
+        assert!(md.contains("max \\|u\\| commanded [V] | max \\|u\\| applied [V]"));
         assert!(
             md.contains("**failed**: controller `h2`: a \\| b"),
             "a pipe in a message must not split the cell:\n{md}"

@@ -72,7 +72,8 @@ pub struct RunData {
 /// What came of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
-    Done(RunData),
+    /// Boxed: a run's columns make it far larger than a failure's message.
+    Done(Box<RunData>),
     /// ehad refused or failed (its message).
     Failed(String),
 }
@@ -254,12 +255,12 @@ fn try_run(bins: &Binaries, job: &Job) -> Result<Outcome, String> {
         )));
     }
     let series = Series::load(&csv)?;
-    Ok(Outcome::Done(RunData {
+    Ok(Outcome::Done(Box::new(RunData {
         series,
         fault,
         wall_s,
         dir: job.dir.clone(),
-    }))
+    })))
 }
 
 fn read_fault(summary: &Path) -> Result<Option<String>, String> {

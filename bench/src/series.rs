@@ -13,6 +13,8 @@ pub struct Series {
     pub x_true: Vec<f64>,
     /// r - x_true [m].
     pub e: Vec<f64>,
+    /// The controller's command before the supervisor's limits (saturation) [V].
+    pub u_raw: Vec<f64>,
     /// Command written [V].
     pub u: Vec<f64>,
     pub saturated: Vec<bool>,
@@ -40,12 +42,13 @@ impl Series {
                 .position(|h| h == name)
                 .ok_or_else(|| format!("{origin}: no column `{name}`"))
         };
-        let (ct, cr, cy, cx, ce, cu, cs) = (
+        let (ct, cr, cy, cx, ce, cur, cu, cs) = (
             col("t")?,
             col("r")?,
             col("y")?,
             col("x_true")?,
             col("e")?,
+            col("u_raw")?,
             col("u")?,
             col("saturated")?,
         );
@@ -66,6 +69,7 @@ impl Series {
             s.y.push(num(cy)?);
             s.x_true.push(num(cx)?);
             s.e.push(num(ce)?);
+            s.u_raw.push(num(cur)?);
             s.u.push(num(cu)?);
             s.saturated.push(match &row[cs] {
                 "true" => true,
@@ -105,9 +109,18 @@ mod tests {
         assert_eq!(s.t, [0.0, 0.001]);
         assert_eq!(s.x_true, [0.0, 3e-7]);
         assert_eq!(s.y[1], 2e-7);
+        assert_eq!(s.u_raw, [0.0, 12.0]);
         assert_eq!(s.u, [0.5, 10.0]);
         assert_eq!(s.e[1], 7e-7);
         assert_eq!(s.saturated, [false, true]);
+    }
+
+    #[test]
+    fn columns_added_at_the_end_are_accepted() {
+        let head = HEAD.trim_end().to_string() + ",extra\n";
+        let text = format!("{head}0,0.0,0.0,0.0,0.0,0,0,0,0,0.0,0,1,1,-11.5,-10,0.0,true,7\n");
+        let s = Series::from_csv_str(&text, "run.csv").unwrap();
+        assert_eq!((s.u_raw[0], s.u[0]), (-11.5, -10.0));
     }
 
     #[test]

@@ -10,7 +10,8 @@ pub struct TrackingMetrics {
     n: u64,
     sum_sq: f64,
     max_abs_e: f64,
-    max_abs_u: f64,
+    max_abs_u_commanded: f64,
+    max_abs_u_applied: f64,
     saturated: u64,
 }
 
@@ -28,12 +29,16 @@ impl TrackingMetrics {
         Self::default()
     }
 
-    /// Adds one sample: tracking error `e` [m], command `u` [V], whether `u` was saturated.
-    pub fn push(&mut self, e: f64, u: f64, saturated: bool) {
+    /// Adds one sample: tracking error `e` [m]; the controller's command `u_commanded` [V]
+    /// before the saturation (what PLANT.md section 4 asks for as "max |u| commanded") and
+    /// `u_applied` [V], the command written after the saturation and the other limits; whether
+    /// the command was saturated.
+    pub fn push(&mut self, e: f64, u_commanded: f64, u_applied: f64, saturated: bool) {
         self.n += 1;
         self.sum_sq += e * e;
         self.max_abs_e = max_nan(self.max_abs_e, e.abs());
-        self.max_abs_u = max_nan(self.max_abs_u, u.abs());
+        self.max_abs_u_commanded = max_nan(self.max_abs_u_commanded, u_commanded.abs());
+        self.max_abs_u_applied = max_nan(self.max_abs_u_applied, u_applied.abs());
         self.saturated += u64::from(saturated);
     }
 
@@ -61,9 +66,16 @@ impl TrackingMetrics {
         self.max_abs_e
     }
 
-    /// `max |u_k|` [V] (0 for no samples).
-    pub fn max_abs_command(&self) -> f64 {
-        self.max_abs_u
+    /// `max |u_k|` of the controller's command before the saturation [V] (0 for no samples):
+    /// above the +/-10 V limit when the controller asks more than the pump can take.
+    pub fn max_abs_commanded(&self) -> f64 {
+        self.max_abs_u_commanded
+    }
+
+    /// `max |u_k|` of the command applied (written, after the saturation) [V] (0 for no
+    /// samples): at most the saturation limit.
+    pub fn max_abs_applied(&self) -> f64 {
+        self.max_abs_u_applied
     }
 
     /// Number of saturated samples.
@@ -129,20 +141,22 @@ mod tests {
     #[test]
     fn accumulator_on_a_hand_series() {
         let mut m = TrackingMetrics::new();
-        // e = 3, -4, 0, 0 (sum e^2 = 25), u = 1, -10, 10, 2, two saturated.
-        for (e, u, sat) in [
+        // e = 3, -4, 0, 0 (sum e^2 = 25), u commanded = 1, -23, 12, 2 and applied (clamped
+        // to 10 V) = 1, -10, 10, 2, two saturated.
+        for (e, u_cmd, sat) in [
             (3.0, 1.0, false),
-            (-4.0, -10.0, true),
-            (0.0, 10.0, true),
+            (-4.0, -23.0, true),
+            (0.0, 12.0, true),
             (0.0, 2.0, false),
         ] {
-            m.push(e, u, sat);
+            m.push(e, u_cmd, f64::clamp(u_cmd, -10.0, 10.0), sat);
         }
         assert_eq!(m.n(), 4);
         assert_eq!(m.error_2norm(), 5.0);
         assert_eq!(m.rms(), 2.5);
         assert_eq!(m.max_abs_error(), 4.0);
-        assert_eq!(m.max_abs_command(), 10.0);
+        assert_eq!(m.max_abs_commanded(), 23.0);
+        assert_eq!(m.max_abs_applied(), 10.0);
         assert_eq!(m.saturated_count(), 2);
         assert_eq!(m.saturated_fraction(), 0.5);
     }
@@ -153,11 +167,13 @@ mod tests {
         assert_eq!((m.n(), m.error_2norm(), m.max_abs_error()), (0, 0.0, 0.0));
         assert!(m.rms().is_nan() && m.saturated_fraction().is_nan());
         let mut m = TrackingMetrics::new();
-        m.push(1.0, 1.0, false);
-        m.push(f64::NAN, 1.0, false);
-        m.push(2.0, 1.0, false);
+        m.push(1.0, 1.0, 1.0, false);
+        m.push(f64::NAN, 1.0, 1.0, false);
+        m.push(2.0, f64::NAN, 0.0, false);
         assert!(m.rms().is_nan() && m.max_abs_error().is_nan());
-        assert_eq!(m.max_abs_command(), 1.0);
+        // A non-finite command shows in the commanded figure; 0 V was applied instead.
+        assert!(m.max_abs_commanded().is_nan());
+        assert_eq!(m.max_abs_applied(), 1.0);
     }
 
     #[test]

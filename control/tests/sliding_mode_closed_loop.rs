@@ -61,7 +61,7 @@ fn run(
         let u_raw = ctrl.step(&input);
         assert!(u_raw.is_finite(), "{} at t = {t}: {u_raw}", ctrl.name());
         let u = u_raw.clamp(-MAX_VOLTS, MAX_VOLTS);
-        metrics.push(reference_now.r - x_true, u_raw, u_raw.abs() >= MAX_VOLTS);
+        metrics.push(reference_now.r - x_true, u_raw, u, u_raw.abs() >= MAX_VOLTS);
         plant.step(u, TS);
         u_prev = u;
     }
@@ -106,10 +106,11 @@ fn d4() -> Reference {
 
 fn report(label: &str, m: &TrackingMetrics) {
     println!(
-        "{label:<44} RMS {:9.3e} m  max|e| {:9.3e} m  max|u| {:5.2} V  saturated {:5.1} %",
+        "{label:<44} RMS {:9.3e} m  max|e| {:9.3e} m  max|u| commanded {:5.2} V, applied {:5.2} V  saturated {:5.1} %",
         m.rms(),
         m.max_abs_error(),
-        m.max_abs_command(),
+        m.max_abs_commanded(),
+        m.max_abs_applied(),
         100.0 * m.saturated_fraction()
     );
 }

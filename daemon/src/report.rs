@@ -45,7 +45,13 @@ pub struct Tracking {
     pub settling_band: f64,
     /// Last time |e| left the band [s]; None if it never entered it for good.
     pub settling_time: Option<f64>,
-    pub max_abs_u: f64,
+    /// max |u| the controllers commanded, before the saturation [V] (PLANT.md section 4's
+    /// "max |u| commanded"; above the +/-10 V limit when a controller asks more than the pump
+    /// can take).
+    pub max_abs_u_commanded: f64,
+    /// max |u| applied, the command written after the supervisor's limits [V]: at most the
+    /// saturation limit.
+    pub max_abs_u_applied: f64,
     pub saturated_fraction: f64,
     pub samples: u64,
 }
@@ -63,7 +69,8 @@ pub struct Timing {
 pub fn tracking(records: &[TickRecord], resolution: f64) -> Tracking {
     let mut m = TrackingMetrics::default();
     for rec in records {
-        m.push(rec.e, rec.u, rec.saturated);
+        // u_raw: the controller's output before the supervisor's limits (0 V while not armed).
+        m.push(rec.e, rec.u_raw, rec.u, rec.saturated);
     }
     let max_r = records.iter().map(|r| r.r.abs()).fold(0.0, f64::max);
     let band = (0.02 * max_r).max(10.0 * resolution);
@@ -75,7 +82,8 @@ pub fn tracking(records: &[TickRecord], resolution: f64) -> Tracking {
         max_abs_e: m.max_abs_error(),
         settling_band: band,
         settling_time: settling_time(&t, &e, band),
-        max_abs_u: m.max_abs_command(),
+        max_abs_u_commanded: m.max_abs_commanded(),
+        max_abs_u_applied: m.max_abs_applied(),
         saturated_fraction: m.saturated_fraction(),
         samples: m.n(),
     }
@@ -260,7 +268,11 @@ impl fmt::Display for RunSummary {
             "  {:<28} {settle}",
             format!("settling (band {})", mm(tr.settling_band))
         )?;
-        writeln!(f, "  {:<28} {:.3} V", "max |u|", tr.max_abs_u)?;
+        writeln!(
+            f,
+            "  {:<28} {:.3} V commanded, {:.3} V applied",
+            "max |u|", tr.max_abs_u_commanded, tr.max_abs_u_applied
+        )?;
         writeln!(
             f,
             "  {:<28} {:.1} %",
@@ -347,5 +359,79 @@ impl fmt::Display for RunSummary {
         }
         writeln!(f, "  recording: {}", self.csv)?;
         write!(f, "  plot:      {}", self.plot)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::AtomicBool;
+
+    use eha_config::{Config, ControllerKind, OverrunPolicy};
+    use eha_hal::Lifecycle as _;
+    use eha_sim::{InProcessRig, SimRigConfig};
+
+    use super::*;
+    use crate::control_loop::{LoopSettings, run_on_current_thread};
+
+    /// One second of the shipped configuration (D.4 at 0.02 m) in lockstep on the in-process
+    /// rig with `kind`: the records the loop pushed.
+    fn d4_records(kind: ControllerKind) -> Vec<TickRecord> {
+        let mut config = Config::embedded_default();
+        config.controller.kind = kind;
+        run_d4(&config, 1000)
+    }
+
+    fn run_d4(config: &Config, periods: u64) -> Vec<TickRecord> {
+        let config = config.clone();
+        let kind = config.controller.kind;
+        let parts = crate::assemble::parts(&config).unwrap();
+        let settings = LoopSettings {
+            lockstep: true,
+            overrun_policy: OverrunPolicy::Skip,
+            cpu: None,
+            ..LoopSettings::for_run(&config, periods)
+        };
+        let mut rig = InProcessRig::new(SimRigConfig::from_config(&config)).unwrap();
+        rig.configure().unwrap();
+        rig.activate().unwrap();
+        let (tx, mut rx) = crate::telemetry::ring(periods as usize);
+        let stop = AtomicBool::new(false);
+        let out = run_on_current_thread(rig, parts, settings, tx, &stop);
+        assert!(out.fault.is_none(), "{kind:?}: {:?}", out.fault);
+        std::iter::from_fn(|| rx.pop().ok()).collect()
+    }
+
+    /// PLANT.md section 4 asks for max |u| as commanded. D.4 at 0.02 m peaks at 0.2 m/s, 1.46 x
+    /// the 0.137 m/s the pump gives at 10 V (PLANT.md section 3), so every controller saturates
+    /// on it: the commanded figure must exceed the 10 V limit while the applied one stays at it
+    /// (the independent check: RSMC 11.7 V, the thesis PI+FF 22.9 V). Both figures are
+    /// also recomputed here straight from the records.
+    #[test]
+    fn max_u_is_reported_commanded_and_applied() {
+        for kind in [ControllerKind::HinfPiFf, ControllerKind::Rsmc] {
+            let records = d4_records(kind);
+            let t = tracking(&records, 1e-7);
+            let max_raw = records.iter().map(|r| r.u_raw.abs()).fold(0.0, f64::max);
+            let max_written = records.iter().map(|r| r.u.abs()).fold(0.0, f64::max);
+            println!(
+                "{kind:?} on D.4: max |u| commanded {:.3} V, applied {:.3} V, saturated {:.1} %",
+                t.max_abs_u_commanded,
+                t.max_abs_u_applied,
+                100.0 * t.saturated_fraction
+            );
+            assert_eq!(t.max_abs_u_commanded, max_raw);
+            assert_eq!(t.max_abs_u_applied, max_written);
+            assert!(
+                t.max_abs_u_commanded > 10.5,
+                "{kind:?}: commanded {} V: D.4 asks more than the pump's 10 V",
+                t.max_abs_u_commanded
+            );
+            assert!(
+                t.max_abs_u_applied <= 10.0 && t.max_abs_u_applied > 9.9,
+                "{kind:?}: applied {} V",
+                t.max_abs_u_applied
+            );
+            assert!(t.saturated_fraction > 0.0);
+        }
     }
 }
