@@ -56,9 +56,9 @@ pub struct SolverRecord {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Verified {
-    /// Closed-loop spectral radius on the design model; for sliding-mode gains the spectral
-    /// radius of the sliding dynamics (D.17). Absent where the method has no closed-loop
-    /// model to check (Ziegler-Nichols PID).
+    /// Closed-loop spectral radius on the design model (for PID gains: the filtered-derivative
+    /// PID as `ehad` runs it, closed around the exact ZOH model, away from the limits); for
+    /// sliding-mode gains the spectral radius of the sliding dynamics (D.17).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spectral_radius: Option<f64>,
     /// Sliding-mode gains: the largest spectral radius of (D.17) over the uncertainty |D| <= 1.

@@ -365,6 +365,47 @@ pub fn pi_ff_augmented(model: &DiscreteModel, g: f64) -> AugmentedSof {
     }
 }
 
+/// The discrete PID of [`crate::controller::Pid`] closed around a discrete model, for `r = 0`
+/// and away from the limits (no saturation, no conditional integration): the matrix whose
+/// spectral radius says whether the small-signal loop is stable. The controller's equations:
+///
+/// ```text
+/// u_k     = Kp e_k + I_k + D_k,                       e_k = -y_k = -C x_k
+/// I_{k+1} = I_k + Ki Ts e_k
+/// D_k     = p D_{k-1} - g (y_k - y_{k-1}),            p = Tf/(Tf+Ts), g = Kd/(Tf+Ts)
+/// ```
+///
+/// with `Tf = 1/(2 pi f_d)`; states `s_k = [x_k (3), I_k, D_{k-1}, y_{k-1}]`, `s_{k+1} = Acl s_k`.
+pub fn pid_closed_loop(
+    model: &DiscreteModel,
+    gains: &crate::controller::PidGains,
+) -> Result<SMatrix<f64, 6, 6>, ParamError> {
+    gains.validate()?;
+    let ts = model.ts;
+    let tf = 1.0 / (std::f64::consts::TAU * gains.derivative_filter_hz);
+    let (p, g) = (tf / (tf + ts), gains.kd / (tf + ts));
+    let c = model.c;
+    // u_k = [(-Kp - g) C, 1, p, g] s_k
+    let mut u = SMatrix::<f64, 1, 6>::zeros();
+    u.fixed_view_mut::<1, 3>(0, 0)
+        .copy_from(&(c * (-gains.kp - g)));
+    u[3] = 1.0;
+    u[4] = p;
+    u[5] = g;
+    let mut a = SMatrix::<f64, 6, 6>::zeros();
+    a.fixed_view_mut::<3, 3>(0, 0).copy_from(&model.a);
+    let mut top = a.fixed_view_mut::<3, 6>(0, 0);
+    top += model.b * u;
+    a.fixed_view_mut::<1, 3>(3, 0)
+        .copy_from(&(c * (-gains.ki * ts)));
+    a[(3, 3)] = 1.0;
+    a.fixed_view_mut::<1, 3>(4, 0).copy_from(&(c * -g));
+    a[(4, 4)] = p;
+    a[(4, 5)] = g;
+    a.fixed_view_mut::<1, 3>(5, 0).copy_from(&c);
+    Ok(a)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -627,5 +668,58 @@ mod tests {
         m[(4, 4)] = 0.1;
         m[(5, 5)] = 0.0;
         assert_relative_eq!(spectral_radius(&m).unwrap(), 1.2, max_relative = 1e-12);
+    }
+
+    /// The PID closed loop matrix against the controller itself: `crate::controller::Pid`
+    /// stepped on the ZOH model from a displaced start (limits far away) must follow
+    /// `s_{k+1} = Acl s_k` sample by sample.
+    #[test]
+    fn pid_closed_loop_matches_the_controller_step_by_step() {
+        use crate::controller::{ControlInput, Controller, Pid, PidGains};
+        use crate::estimator::StateEstimate;
+        use crate::reference::RefSample;
+        let m = appendix_c_zoh(&p(), TS).unwrap();
+        let gains = PidGains {
+            kp: 800.0,
+            ki: 4000.0,
+            kd: 3.0,
+            derivative_filter_hz: 100.0,
+        };
+        let acl = pid_closed_loop(&m, &gains).unwrap();
+        let mut pid = Pid::new(gains, TS, 1e9).unwrap();
+        let mut x = Vector3::new(1e-3, 0.0, 0.0);
+        let mut s = SMatrix::<f64, 6, 1>::zeros();
+        s.fixed_rows_mut::<3>(0).copy_from(&x);
+        s[5] = (m.c * x)[0]; // the controller's first y_{k-1} is y_0 (no derivative kick)
+        let still = RefSample {
+            r: 0.0,
+            dr: 0.0,
+            d2r: 0.0,
+        };
+        for k in 0..400 {
+            let y = (m.c * x)[0];
+            let u = pid.step(&ControlInput {
+                t: k as f64 * TS,
+                reference: still,
+                reference_next: still,
+                measured: y,
+                estimate: StateEstimate {
+                    x: y,
+                    v: 0.0,
+                    a: 0.0,
+                },
+                u_prev: 0.0,
+            });
+            x = m.a * x + m.b * u;
+            s = acl * s;
+            let scale = s.fixed_rows::<3>(0).norm().max(1e-12);
+            assert!(
+                (x - s.fixed_rows::<3>(0)).norm() <= 1e-9 * scale,
+                "tick {k}: controller {x} vs matrix {s}"
+            );
+        }
+        // A bad gain is a clear error naming the field.
+        let bad = PidGains { kd: -1.0, ..gains };
+        assert_eq!(pid_closed_loop(&m, &bad).unwrap_err().field, "kd");
     }
 }

@@ -5,7 +5,9 @@ use eha_config::{
     SmcUncertainty, StateSpaceConfig, Verified,
 };
 use eha_control::analysis::GeneralisedPlant;
-use eha_control::model::design::{appendix_c_zoh, pi_ff_augmented, spectral_radius};
+use eha_control::model::design::{
+    appendix_c_zoh, pi_ff_augmented, pid_closed_loop, spectral_radius,
+};
 use eha_control::model::nonlinear_d::Discretisation;
 use nalgebra::{DMatrix, RowVector2};
 
@@ -85,13 +87,17 @@ pub(crate) fn synthesise(
             } else {
                 let fd = config.controller.pid.derivative_filter_hz;
                 let g = u.zn_pid().pid_gains(fd);
+                // Independent of the tuning rule: the PID as eha-control runs it (filtered
+                // derivative on the measurement) closed around the exact ZOH model.
+                let cl = pid_closed_loop(&m, &g).map_err(|e| err(&e))?;
+                let rho = spectral_radius(&cl).map_err(|e| err(&e))?;
                 let gains = Gains::Pid(PidConfig {
                     kp: g.kp,
                     ki: g.ki,
                     kd: g.kd,
                     derivative_filter_hz: fd,
                 });
-                (gains, None)
+                (gains, Some(rho))
             };
             let verified = Verified {
                 spectral_radius: radius,
@@ -165,8 +171,17 @@ pub(crate) fn synthesise(
                 _ => {
                     let w = LqrWeights::default();
                     let d = lqr_surface(&p, ts, dm, &w, &s).map_err(|e| err(&e))?;
-                    let q: Vec<toml::Value> = w.q.iter().map(|v| (*v).into()).collect();
-                    (d, table([("q", q.into()), ("r", w.r.into())]))
+                    // `q` and `epsilon` are the reaching law's (smc_file); the LQR cost's
+                    // weights get their own names, Q by rows.
+                    let q: Vec<toml::Value> = w
+                        .q
+                        .row_iter()
+                        .map(|row| {
+                            let row: Vec<toml::Value> = row.iter().map(|v| (*v).into()).collect();
+                            row.into()
+                        })
+                        .collect();
+                    (d, table([("lqr_q", q.into()), ("lqr_r", w.r.into())]))
                 }
             };
             smc_file(&d, method, weights, hash, model, ts)
