@@ -434,4 +434,34 @@ mod tests {
             assert!(t.saturated_fraction > 0.0);
         }
     }
+
+    /// Issue 9: the shipped `rsmc-theorem1` gains position the rig. Theorem 1 alone gave a
+    /// sliding time constant of 72 s and left about 2.4 mm of the 20 mm D.4 step for the
+    /// whole run; with the decay rate (0.1 s) the error after the reference stops (0.2 s)
+    /// must die out: below 0.1 mm from 0.8 s on, i.e. 6 time constants after the stop, leaving
+    /// room for the saturated transient.
+    #[test]
+    fn shipped_theorem1_gains_position_the_rig_on_d4() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/shipped/gains/eha-rsmc-theorem1.toml"
+        );
+        let file = eha_config::GainsFile::load(std::path::Path::new(path)).unwrap();
+        let mut config = Config::embedded_default();
+        config.apply_gains(&file, path).unwrap();
+        let records = run_d4(&config, 1500);
+        let late = records
+            .iter()
+            .filter(|r| r.t >= 0.8)
+            .map(|r| r.e.abs())
+            .fold(0.0, f64::max);
+        let t = tracking(&records, 1e-7);
+        println!(
+            "rsmc-theorem1 gains on D.4: RMS {:.4} mm, max |e| after 0.8 s {:.4} mm, final e {:.4} mm",
+            t.rms * 1e3,
+            late * 1e3,
+            records.last().unwrap().e * 1e3
+        );
+        assert!(late < 1e-4, "|e| after 0.8 s up to {late} m");
+    }
 }

@@ -1,6 +1,6 @@
-//! What the gains files of `zn-pid` and `smc-lqr` record in `[meta]`, each figure recomputed
-//! here by another route than the tool's: a simulation of the PID controller itself, a
-//! Riccati iteration. Plus the gains-file round trip.
+//! What the gains files of `zn-pid`, `smc-lqr` and `rsmc-theorem1` record in `[meta]`, each
+//! figure recomputed here by another route than the tool's: a simulation of the PID controller
+//! itself, a Riccati iteration, closed-form 2x2 eigenvalues. Plus the gains-file round trip.
 
 use eha_config::{Config, Gains, GainsFile};
 use eha_control::controller::{ControlInput, Controller, Pid, PidGains};
@@ -9,7 +9,7 @@ use eha_control::model::design::appendix_c_zoh;
 use eha_control::reference::RefSample;
 use eha_synth::smc::{DesignModel, PlantModel, RegularForm};
 use eha_synth::tool::{Method, Options, Target, synthesise};
-use nalgebra::{Matrix2, RowVector2};
+use nalgebra::{Matrix2, RowVector2, Vector2};
 
 fn eha() -> (Config, Target) {
     let c = Config::embedded_default();
@@ -128,6 +128,79 @@ fn smc_lqr_file_records_the_q_and_r_its_surface_is_optimal_for() {
             (k[i] - c.surface[i]).abs() <= 1e-6 * c.surface[i].abs(),
             "Riccati {k} vs file {:?}",
             c.surface
+        );
+    }
+}
+
+/// Eigenvalue moduli of a real 2x2 matrix from its trace and determinant.
+fn moduli(m: &Matrix2<f64>) -> [f64; 2] {
+    let (tr, det) = (m.trace(), m.determinant());
+    let disc = tr * tr - 4.0 * det;
+    if disc >= 0.0 {
+        let s = disc.sqrt();
+        [((tr + s) / 2.0).abs(), ((tr - s) / 2.0).abs()]
+    } else {
+        [det.sqrt(); 2]
+    }
+}
+
+/// The thesis's surface C = [1378.1 170.3] (D.40) has its slow sliding pole at about
+/// c1/c2 = 8.1 /s (exactly -8.5 /s for s^2 + 170.3 s + 1378.1: a 118 ms time constant). A
+/// surface that positions the rig at least as fast asks a sliding time constant of at most
+/// 0.1 s, i.e. every sliding eigenvalue inside |z| <= exp(-Ts / 0.1 s) = 0.99005 at 1 ms.
+/// Theorem 1 as printed returned 0.999986 (72 s).
+#[test]
+fn theorem1_surface_has_a_sliding_time_constant_of_at_most_100_ms() {
+    let (config, target) = eha();
+    let ts = config.period();
+    for euler in [false, true] {
+        let options = Options {
+            euler,
+            ..Options::default()
+        };
+        let s = synthesise(&target, Method::RsmcTheorem1, &options).unwrap();
+        let file = round_trip(&s.file);
+        let w = &file.meta.weights;
+        assert_eq!(w["time_constant"].as_float(), Some(0.1));
+        let rho = (-ts / 0.1_f64).exp();
+        assert!((w["radius"].as_float().unwrap() - rho).abs() < 1e-15);
+        let Gains::Rsmc(c) = &file.gains else {
+            panic!("{:?}", file.gains)
+        };
+        let model = if euler {
+            DesignModel::Euler
+        } else {
+            DesignModel::Zoh
+        };
+        let rf =
+            RegularForm::of(&PlantModel::new(&config.eha_params(), ts, model).unwrap()).unwrap();
+        let c = RowVector2::from(c.surface);
+        // Nominal and every sampled |D| <= 1, by the closed-form 2x2 eigenvalues.
+        let mut worst = 0.0_f64;
+        for d in (0..=40).map(|i| -1.0 + 0.05 * f64::from(i)) {
+            let acl = rf.a11 - rf.a12 * c + rf.u2_g * (d * (rf.h1_u2 - c * rf.h1_u1));
+            worst = moduli(&acl).into_iter().fold(worst, f64::max);
+        }
+        let tau = -ts / worst.ln();
+        println!(
+            "rsmc-theorem1 ({}): C = [{:.3} {:.3}], slowest sliding eigenvalue {worst:.6}, time constant {tau:.4} s",
+            if euler { "euler" } else { "zoh" },
+            c[0],
+            c[1]
+        );
+        assert!(
+            worst <= rho + 1e-6,
+            "sliding eigenvalue {worst} outside {rho}"
+        );
+        assert!(tau <= 0.1 + 1e-4, "time constant {tau} s");
+        let v = &file.meta.verified;
+        assert!((v.robust_spectral_radius.unwrap() - worst).abs() < 1e-6);
+        // The per-sample gain bound the file records holds (|[c1 Ts^2, c2 Ts]| = 0.17 for D.40).
+        let max_gain = w["max_gain"].as_float().unwrap();
+        let gain = Vector2::new(c[0] * ts * ts, c[1] * ts).norm();
+        assert!(
+            gain <= max_gain * (1.0 + 1e-6),
+            "per-sample gain {gain} > {max_gain}"
         );
     }
 }

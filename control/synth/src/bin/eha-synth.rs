@@ -93,6 +93,20 @@ fn describe(s: &Synthesis, path: &Path) -> String {
     }
     if let Some(r) = v.robust_spectral_radius {
         out += &format!(", robust {r:.5}");
+        // Sliding dynamics: the slowest mode's time constant -Ts / ln|z|.
+        let tau = -s.file.meta.ts / r.ln();
+        out += &format!(" (slowest sliding time constant {tau:.4} s)");
+    }
+    if let Some(tau) = s
+        .file
+        .meta
+        .weights
+        .get("time_constant")
+        .and_then(|t| t.as_float())
+    {
+        out += &format!(
+            "; Theorem 1 (D.18)-(D.19) with the decay-rate region: sliding time constant <= {tau} s"
+        );
     }
     if let Some(g) = v.hinf_norm {
         out += &format!("; verified H-inf norm {g:.4}");

@@ -37,5 +37,6 @@ pub use surface::{
     sliding_eigenvalues,
 };
 pub use theorem1::{
-    Theorem1Certificate, d18_matrix, robust_surface_theorem1, theorem1_certificate,
+    Theorem1Certificate, d18_matrix, d18_matrix_in_disc, robust_surface_theorem1,
+    robust_surface_theorem1_decay, theorem1_certificate, theorem1_certificate_in_disc,
 };

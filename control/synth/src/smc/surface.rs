@@ -21,8 +21,10 @@ pub const UNCERTAINTY_SAMPLES: [f64; 9] = [-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 
 pub enum SurfaceMethod {
     /// Supplied by the caller (e.g. the thesis's `C = [1378.1 170.3]`).
     Given,
-    /// Theorem 1, (D.18)-(D.19), by cone complementarity linearisation.
-    Theorem1,
+    /// Theorem 1, (D.18)-(D.19), by cone complementarity linearisation; `radius < 1`: with the
+    /// decay rate, every sliding eigenvalue inside `|z| < radius` (D.18 rho); `max_gain`: the
+    /// per-sample gain `|C diag(Ts^2, Ts)|` bounded.
+    Theorem1 { radius: f64, max_gain: Option<f64> },
     /// Robust disc region `|z - center| < radius` for the sliding eigenvalues (convex after
     /// `W = C Y`); `max_gain` is the bound asked on `|C|`, `gain_bound` the one achieved.
     DiscRegion {
@@ -40,7 +42,7 @@ impl SurfaceMethod {
     pub fn name(&self) -> &'static str {
         match self {
             SurfaceMethod::Given => "given",
-            SurfaceMethod::Theorem1 => "theorem1-ccl",
+            SurfaceMethod::Theorem1 { .. } => "theorem1-ccl",
             SurfaceMethod::DiscRegion { .. } => "disc-region",
             SurfaceMethod::Lqr { .. } => "lqr",
         }

@@ -19,13 +19,26 @@ use crate::hinf::{
     hinf_pi_ff_ccl, hinf_pi_ff_nonsmooth,
 };
 use crate::smc::{
-    DesignModel, LqrWeights, SurfaceDesign, SurfaceSettings, decay_rate_surface, given_surface,
-    lqr_surface, robust_surface_theorem1,
+    DesignModel, DiscRegion, LqrWeights, SurfaceDesign, SurfaceSettings, decay_rate_surface,
+    given_surface, lqr_surface, robust_surface_theorem1_decay,
 };
 
 /// Default sliding-eigenvalue radius of `rsmc-decay`: 0.95 per 1 ms period, a sliding-mode
 /// time constant of 20 ms (the thesis's surface has a slowest eigenvalue of 0.99148, 117 ms).
 pub const DEFAULT_RADIUS: f64 = 0.95;
+
+/// Sliding-mode time constant `rsmc-theorem1` asks for [s]: the eigenvalues of (D.17) inside
+/// `|z| < exp(-Ts / 0.1 s)` (0.99005 at 1 ms) for every `|D| <= 1`, by (D.18)-(D.19) with the
+/// decay rate. The thesis's surface C = [1378.1 170.3] (D.40) has its slow sliding pole at
+/// about c1/c2 = 8.1 /s (0.99156 on the ZOH model: 118 ms), so 0.1 s is "at least as fast as
+/// the thesis's surface"; Theorem 1 alone returned 72 s.
+pub const THEOREM1_TIME_CONSTANT: f64 = 0.1;
+
+/// Bound on the per-sample gain `|C diag(Ts^2, Ts)|` of `rsmc-theorem1`, about 3 x the
+/// thesis's surface (0.17). Without it the CCL stops at the first point of the disc it reaches:
+/// on the ZOH model `C = [438987 936.6]` (|Cs| = 1.03), sliding eigenvalue 0.4987 (1.4 ms), a
+/// surface that multiplies position noise 300 x more than the thesis's.
+pub const THEOREM1_MAX_GAIN: f64 = 0.5;
 
 /// The thesis's surface (D.40).
 pub const THESIS_SURFACE: [f64; 2] = [1378.1, 170.3];
@@ -153,10 +166,25 @@ pub(crate) fn synthesise(
             };
             let s = SurfaceSettings::default();
             let (d, weights) = match method {
-                Method::RsmcTheorem1 => (
-                    robust_surface_theorem1(&p, ts, dm, &s).map_err(|e| err(&e))?,
-                    toml::Table::new(),
-                ),
+                Method::RsmcTheorem1 => {
+                    // (D.18) alone leaves C free among the stabilising surfaces (the CCL
+                    // returned a 72 s sliding time constant): ask for the decay rate too.
+                    let tau = THEOREM1_TIME_CONSTANT;
+                    let region = DiscRegion {
+                        center: 0.0,
+                        radius: (-ts / tau).exp(),
+                        max_gain: Some(THEOREM1_MAX_GAIN),
+                    };
+                    (
+                        robust_surface_theorem1_decay(&p, ts, dm, &region, &s)
+                            .map_err(|e| err(&e))?,
+                        table([
+                            ("time_constant", tau.into()),
+                            ("radius", region.radius.into()),
+                            ("max_gain", THEOREM1_MAX_GAIN.into()),
+                        ]),
+                    )
+                }
                 Method::RsmcDecay => (
                     decay_rate_surface(&p, ts, dm, options.radius, &s).map_err(|e| err(&e))?,
                     table([("radius", options.radius.into())]),
