@@ -7,6 +7,15 @@ use eha_control::EhaParams;
 use eha_control::model::design::appendix_c_zoh;
 use eha_tests::{ehad, summary, unique_instance};
 
+/// The real-time demo runs alone: the lockstep tests of this binary run in parallel and, on a
+/// 2-core machine, starve its simulator (stale samples, then a following-error trip), which
+/// says nothing about the demo. Every other test takes the lock shared.
+static REAL_TIME: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    REAL_TIME.read().unwrap_or_else(|e| e.into_inner())
+}
+
 fn run_lockstep(out: &Path, extra: &[&str]) -> std::process::Output {
     let instance = unique_instance("slice");
     let mut args = vec![
@@ -64,6 +73,7 @@ fn linear_prediction_rms() -> f64 {
 
 #[test]
 fn lockstep_run_tracks_d4_is_deterministic_and_writes_its_files() {
+    let _shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let run_a = run_lockstep(&a, &[]);
@@ -129,6 +139,7 @@ fn lockstep_run_tracks_d4_is_deterministic_and_writes_its_files() {
 
 #[test]
 fn the_demo_command_runs_in_real_time_and_exits_zero() {
+    let _alone = REAL_TIME.write().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
     let instance = unique_instance("demo");
@@ -162,6 +173,7 @@ fn the_demo_command_runs_in_real_time_and_exits_zero() {
 
 #[test]
 fn malformed_config_is_a_clear_error() {
+    let _shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "schema = 1\n[plant\nmass = 20\n").unwrap();
@@ -192,6 +204,7 @@ fn eha_tests_shipped() -> String {
 
 #[test]
 fn unknown_controller_is_a_clear_error() {
+    let _shared = shared();
     let o = ehad(&["--controller", "fuzzy", "--mode", "lockstep"]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
@@ -204,6 +217,7 @@ fn unknown_controller_is_a_clear_error() {
 
 #[test]
 fn unreachable_simulator_is_a_clear_error() {
+    let _shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let instance = unique_instance("nobody");
     let o = ehad(&[
@@ -225,6 +239,7 @@ fn unreachable_simulator_is_a_clear_error() {
 
 #[test]
 fn gains_for_another_plant_are_refused_naming_both_hashes() {
+    let _shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("gains.toml");
     let foreign = "sha256:0000000000000000000000000000000000000000000000000000000000000000";
@@ -260,6 +275,7 @@ anti_windup = false
 
 #[test]
 fn synthesised_gains_load_and_run_in_ehad() {
+    let _shared = shared();
     let dir = tempfile::tempdir().unwrap();
     for (method, controller) in [("zn-pi", "hinf_pi_ff"), ("zn-pid", "pid")] {
         let gains = dir.path().join(format!("{method}.toml"));
