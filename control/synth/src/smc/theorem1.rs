@@ -182,6 +182,26 @@ fn certificate_in_disc(
     super::error::check_arg("c[0]", c[0], |_| true, "a finite number")?;
     super::error::check_arg("c[1]", c[1], |_| true, "a finite number")?;
     let acl = rf.sliding_matrix(c);
+    // |D| <= 1 includes D = 0: nominal sliding dynamics outside the disc rule any certificate
+    // out. Decided here by eigenvalues, not by where the solver stops on an infeasible SDP
+    // (Infeasible on most BLAS kernels, NumericalError on OpenBLAS's Nehalem kernel).
+    let nominal = acl
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max);
+    if nominal >= rho || nominal.is_nan() {
+        return Err(SmcError::Lmi {
+            design,
+            source: crate::lmi::LmiError::Infeasible {
+                problem: design.to_owned(),
+                involved: vec![format!(
+                    "nominal sliding dynamics (D = 0): spectral radius {nominal} >= {rho}"
+                )],
+                reduced_accuracy: false,
+            },
+        });
+    }
     let f = rf.uncertainty_output(c);
     let eg = rf.u2_g * rf.u2_g.transpose();
     let mut prob = Problem::new(design);
