@@ -224,28 +224,6 @@ impl Problem {
                 if settings.accept_unconverged && out.x.iter().all(|v| v.is_finite()) =>
             {
                 // Accepted only if the check below passes; otherwise the stop is reported.
-                return match self.verify(&out.x, settings) {
-                    Ok(checks) => Ok(Solution {
-                        objective: self.objective.eval(&out.x),
-                        worst_violation: worst(&checks),
-                        vars: self.vars.clone(),
-                        x: out.x.clone(),
-                        status,
-                        iterations: stats.0,
-                        r_prim: stats.1,
-                        r_dual: stats.2,
-                        solver_time: Duration::from_secs_f64(out.solve_time.max(0.0)),
-                        total_time: start.elapsed(),
-                        checks,
-                    }),
-                    Err(_) => Err(LmiError::Inaccurate {
-                        problem: self.name().to_owned(),
-                        status,
-                        iterations: stats.0,
-                        r_prim: stats.1,
-                        r_dual: stats.2,
-                    }),
-                };
             }
             SolveStatus::PrimalInfeasible | SolveStatus::AlmostPrimalInfeasible => {
                 return Err(LmiError::Infeasible {
@@ -275,7 +253,21 @@ impl Problem {
             });
         }
         let x = out.x.clone();
-        let checks = self.verify(&x, settings)?;
+        let converged = matches!(status, SolveStatus::Solved | SolveStatus::AlmostSolved);
+        let checks = match self.verify(&x, settings) {
+            Ok(checks) => checks,
+            // A stop short of convergence whose point fails the check: report the stop.
+            Err(_) if !converged => {
+                return Err(LmiError::Inaccurate {
+                    problem: self.name().to_owned(),
+                    status,
+                    iterations: stats.0,
+                    r_prim: stats.1,
+                    r_dual: stats.2,
+                });
+            }
+            Err(e) => return Err(e),
+        };
         Ok(Solution {
             objective: self.objective.eval(&x),
             worst_violation: worst(&checks),
