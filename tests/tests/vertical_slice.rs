@@ -5,7 +5,7 @@ use std::path::Path;
 
 use eha_control::EhaParams;
 use eha_control::model::design::appendix_c_zoh;
-use eha_tests::{ehad, summary, unique_instance};
+use eha_tests::{ehad, ehad_release, summary, unique_instance};
 
 /// The real-time demo runs alone: the lockstep tests of this binary run in parallel and, on a
 /// 2-core machine, starve its simulator (stale samples, then a following-error trip), which
@@ -137,15 +137,22 @@ fn lockstep_run_tracks_d4_is_deterministic_and_writes_its_files() {
     );
 }
 
+/// The README's first command, on the release binaries it builds: a real-time figure of the
+/// debug build (50 times the compute, and a simulator that falls behind) says nothing about it.
 #[test]
 fn the_demo_command_runs_in_real_time_and_exits_zero() {
     let _alone = REAL_TIME.write().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
     let instance = unique_instance("demo");
-    let o = ehad(&["--instance", &instance, "--out", out.to_str().unwrap()]);
-    assert!(o.status.success(), "demo failed: {}", stderr(&o));
+    let o = ehad_release(&["--instance", &instance, "--out", out.to_str().unwrap()]);
     let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "demo failed ({}):\n{table}\n{}",
+        o.status,
+        stderr(&o)
+    );
     for needle in [
         "RMS error",
         "max |e|",

@@ -189,7 +189,9 @@ fn main() -> ExitCode {
             } else {
                 println!("{summary}");
             }
-            if summary.fault.is_some() {
+            if let Some(fault) = &summary.fault {
+                // The table on stdout says it too; stderr is where a script or journal looks.
+                eprintln!("ehad: the run ended in a fault: {fault}");
                 ExitCode::FAILURE
             } else {
                 ExitCode::SUCCESS
