@@ -30,7 +30,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use eha_config::{Config, OverrunPolicy};
 use eha_control::estimator::Ekf;
 use eha_control::reference::Reference;
-use eha_hal::{ErrorKind, Rig};
+use eha_hal::pacing::{Overrun, Pacer, RigPaced, WallClock};
+pub use eha_hal::HalCall;
+use eha_hal::{EnableOutput as _, ErrorKind, Rig};
 
 use crate::rt::{self, RtReport};
 use crate::supervisor::{Limits, Supervisor};
@@ -48,8 +50,8 @@ pub struct LoopSettings {
     pub period_ns: u64,
     /// Number of periods to run (`u64::MAX`: until stopped).
     pub periods: u64,
-    /// Lockstep: no sleeping; each HAL read waits for the simulator to advance.
-    pub lockstep: bool,
+    /// What the loop's clock does after an overrun (when the loop keeps time; a rig that
+    /// paces the loop is waited for instead, see [`eha_hal::pacing`]).
     pub overrun_policy: OverrunPolicy,
     pub priority: i32,
     pub cpu: Option<usize>,
@@ -72,7 +74,6 @@ impl LoopSettings {
         LoopSettings {
             period_ns: (1e9 / config.control_loop.rate_hz).round() as u64,
             periods,
-            lockstep: config.backend.sim.mode == eha_config::SimMode::Lockstep,
             overrun_policy: config.control_loop.overrun_policy,
             priority: config.control_loop.priority,
             cpu: config.control_loop.cpu,
@@ -171,12 +172,6 @@ pub enum LoopFault {
     Tripped { at_tick: u64 },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HalCall {
-    Read,
-    Write,
-}
-
 impl std::fmt::Display for LoopFault {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -184,13 +179,7 @@ impl std::fmt::Display for LoopFault {
                 during,
                 kind,
                 at_tick,
-            } => {
-                let what = match during {
-                    HalCall::Read => "reading the sensor",
-                    HalCall::Write => "writing the actuator",
-                };
-                write!(f, "rig error ({kind}) while {what} at period {at_tick}")
-            }
+            } => write!(f, "rig error ({kind}) while {during} at period {at_tick}"),
             LoopFault::Panicked { at_tick } => {
                 write!(f, "the control loop panicked at period {at_tick}")
             }
@@ -256,33 +245,53 @@ pub fn run_with<R: Rig>(
     on_ready: impl FnOnce(&RtReport),
 ) -> LoopOutcome<R> {
     let mut report = RtReport::default();
-    let priority = (!settings.lockstep).then_some(settings.priority);
-    rt::prepare_thread(priority, settings.cpu, &mut report);
+    // A rig that can pace the loop does; otherwise the loop keeps time, at real-time priority.
+    let rig_paced = RigPaced::new(&mut rig).ok();
+    let real_time = rig_paced.is_none_or(|p| Pacer::Rig(p).real_time());
+    rt::prepare_thread(real_time.then_some(settings.priority), settings.cpu, &mut report);
     on_ready(&report);
     let mut state = period::LoopState::new(&settings, &mut parts);
+    let pacer = match rig_paced {
+        Some(p) => Pacer::Rig(p),
+        None => Pacer::WallClock(WallClock::start(
+            settings.period_ns,
+            settings.periods,
+            match settings.overrun_policy {
+                OverrunPolicy::Skip => Overrun::Skip,
+                OverrunPolicy::CatchUp => Overrun::CatchUp,
+            },
+        )),
+    };
 
     let result = catch_unwind(AssertUnwindSafe(|| {
         period::run_periods(
             &mut rig,
             &mut parts,
             &settings,
+            &pacer,
             &mut producer,
             stop,
             &mut state,
         )
     }));
-    // Safe state before anything else, whatever happened above.
+    // Safe state before anything else, whatever happened above: 0 V, then the enable
+    // output down.
     let safe_state_error = match rig.write_safe() {
         Ok(()) => {
             state.supervisor.on_safe_state(state.k);
             if settings.record_final_write {
                 let last = state.final_safe_record(settings.period_ns);
-                period::push_record(&mut producer, last, settings.lockstep, &mut state.stats);
+                period::push_record(&mut producer, last, pacer.real_time(), &mut state.stats);
             }
             None
         }
         Err(e) => Some(e.to_string()),
     };
+    let safe_state_error = match rig.enable_output().map(|mut o| o.set_enabled(false)) {
+        Some(Err(e)) if safe_state_error.is_none() => Some(format!("dropping the enable output: {e}")),
+        _ => safe_state_error,
+    };
+    state.enabled = false;
     let fault = match result {
         Ok(()) => state.first_error.take(),
         Err(_) => {

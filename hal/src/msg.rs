@@ -36,7 +36,7 @@ impl CommandKind {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("eha::Command/2"))]
 #[repr(C)]
-pub struct Command {
+pub struct CommandMsg {
     /// Sequence number of the period this command is for.
     pub seq: u64,
     /// Pump command [V], before the simulated DAC.

@@ -1,11 +1,13 @@
 //! [`InProcessRig`]: the simulated rig behind the HAL traits inside the calling process,
 //! with the lockstep semantics of `eha_hal::shm::ShmRig` (see there), so the daemon's loop
-//! can be unit-tested without processes or shared memory.
+//! can be unit-tested without processes or shared memory. It paces the loop (the plant
+//! advances one period in `await_period` after each command) and has a truth tap.
 
 use eha_hal::msg::{SAMPLE_VALID, SampleMsg};
+use eha_hal::pacing::RigPacing;
 use eha_hal::{
-    ErrorKind, ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample,
-    TruthState, TruthTap,
+    Actuator, ErrorKind, ErrorType, Lifecycle, LifecycleState, PositionSensor, Rig, Sample,
+    SampleStatus, TruthState, TruthTap, Unsupported,
 };
 use thiserror::Error;
 
@@ -47,8 +49,10 @@ pub struct InProcessRig {
     state: LifecycleState,
     /// The current period's output (`None` before the first configure).
     current: Option<Output>,
-    /// A command for the current period was given; the next `read` advances.
+    /// A command for the current period was given; the next `await_period` advances.
     pending: Option<f64>,
+    /// The sequence number `read` returned last (for `status.stale`).
+    last_read: Option<u64>,
     resolution: f64,
     max_volts: f64,
 }
@@ -62,6 +66,7 @@ impl InProcessRig {
             state: LifecycleState::Unconfigured,
             current: None,
             pending: None,
+            last_read: None,
             resolution,
             max_volts,
         })
@@ -90,15 +95,20 @@ impl InProcessRig {
     }
 
     fn decode(&self, m: &SampleMsg) -> Sample {
-        let position = if m.flags & SAMPLE_VALID != 0 {
-            m.counts as f64 * self.resolution
-        } else {
-            f64::NAN
-        };
+        let valid = m.flags & SAMPLE_VALID != 0;
         Sample {
             seq: m.seq,
             t: m.t_ns as f64 * 1e-9,
-            position,
+            position: if valid {
+                m.counts as f64 * self.resolution
+            } else {
+                f64::NAN
+            },
+            status: SampleStatus {
+                valid,
+                stale: self.last_read == Some(m.seq),
+                device_fault: None,
+            },
         }
     }
 }
@@ -112,15 +122,25 @@ impl ErrorType for InProcessRig {
 impl PositionSensor for InProcessRig {
     fn read(&mut self) -> Result<Sample, InProcessError> {
         self.require("read", &OPEN_STATES, "configure the rig first")?;
-        if let Some(volts) = self.pending.take() {
-            self.current = Some(self.rig.step(volts));
-        }
         let out = self.current.unwrap_or_else(|| self.rig.last());
-        Ok(self.decode(&out.sample))
+        let sample = self.decode(&out.sample);
+        self.last_read = Some(sample.seq);
+        Ok(sample)
     }
 }
 
-impl PumpActuator for InProcessRig {
+impl RigPacing for InProcessRig {
+    /// Steps the plant one period with the command given, if any.
+    fn await_period(&mut self) -> Result<(), InProcessError> {
+        self.require("await_period", &OPEN_STATES, "configure the rig first")?;
+        if let Some(volts) = self.pending.take() {
+            self.current = Some(self.rig.step(volts));
+        }
+        Ok(())
+    }
+}
+
+impl Actuator for InProcessRig {
     fn write(&mut self, volts: f64) -> Result<(), InProcessError> {
         self.require("write", &[LifecycleState::Active], "activate the rig first")?;
         if !volts.is_finite() {
@@ -166,6 +186,7 @@ impl Lifecycle for InProcessRig {
         )?;
         self.current = Some(self.rig.reset());
         self.pending = None;
+        self.last_read = None;
         self.state = LifecycleState::Inactive;
         Ok(())
     }
@@ -186,6 +207,26 @@ impl Lifecycle for InProcessRig {
         self.state = LifecycleState::Finalized;
         self.pending = None;
         Ok(())
+    }
+}
+
+impl Rig for InProcessRig {
+    type Enable<'a> = Unsupported<InProcessError>;
+    type Estop<'a> = Unsupported<InProcessError>;
+    type Truth<'a> = &'a mut InProcessRig;
+    type Pacing<'a> = &'a mut InProcessRig;
+
+    fn enable_output(&mut self) -> Option<Self::Enable<'_>> {
+        None
+    }
+    fn estop_input(&mut self) -> Option<Self::Estop<'_>> {
+        None
+    }
+    fn truth_tap(&mut self) -> Option<Self::Truth<'_>> {
+        Some(self)
+    }
+    fn rig_pacing(&mut self) -> Option<Self::Pacing<'_>> {
+        Some(self)
     }
 }
 

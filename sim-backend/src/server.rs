@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use eha_hal::msg::{Command, CommandKind, SampleMsg, TruthMsg};
+use eha_hal::msg::{CommandKind, CommandMsg, SampleMsg, TruthMsg};
 use eha_hal::shm::ShmMode;
 use eha_hal::shm::protocol::{self, ServiceNames, ShmService};
 use eha_hal::shm::wait;
@@ -100,7 +100,7 @@ pub struct SimServer {
     /// Lockstep waits for a command: spin `cfg.spin`, then block.
     command_wait: wait::HybridWait,
     // Ports before services before the node: fields drop in declaration order.
-    command_entry: EntryHandle<ShmService, u64, Command>,
+    command_entry: EntryHandle<ShmService, u64, CommandMsg>,
     _command_reader: Reader<ShmService, u64>,
     command_wake: Listener<ShmService>,
     sample_pub: Publisher<ShmService, SampleMsg, ()>,
@@ -199,7 +199,7 @@ impl SimServer {
             .create()
             .map_err(|e| ipc("creating the command reader", format!("{e:?}")))?;
         let command_entry = command_reader
-            .entry::<Command>(&protocol::COMMAND_KEY)
+            .entry::<CommandMsg>(&protocol::COMMAND_KEY)
             .map_err(|e| ipc("opening the command entry", format!("{e:?}")))?;
         // Whatever the entry holds now was meant for an earlier simulator.
         let last_serial = command_entry.get().serial;
@@ -302,7 +302,7 @@ impl SimServer {
         }
     }
 
-    fn handle_lockstep(&mut self, cmd: Command) -> Result<Option<ExitReason>, ServeError> {
+    fn handle_lockstep(&mut self, cmd: CommandMsg) -> Result<Option<ExitReason>, ServeError> {
         match CommandKind::from_wire(cmd.kind) {
             Some(CommandKind::Reset) => {
                 self.stats.resets += 1;
@@ -377,7 +377,7 @@ impl SimServer {
     }
 
     /// The command in the entry, if the client has written one since the last call.
-    fn new_command(&mut self) -> Option<Command> {
+    fn new_command(&mut self) -> Option<CommandMsg> {
         let cmd = *self.command_entry.get();
         if cmd.serial == self.last_serial {
             return None;
@@ -452,7 +452,7 @@ impl SimServer {
         }
     }
 
-    fn unknown_command(&mut self, cmd: Command) {
+    fn unknown_command(&mut self, cmd: CommandMsg) {
         self.stats.unknown_commands += 1;
         if self.stats.unknown_commands <= MAX_COMMAND_WARNINGS {
             warn!(kind = cmd.kind, "ignoring a command of unknown kind");

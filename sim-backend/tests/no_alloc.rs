@@ -1,4 +1,4 @@
-//! The HAL hot path (`read`, `write`, `truth`) of `ShmRig` must not allocate: counted by a
+//! The HAL hot path (`await_period`, `read`, `write`, `truth`) of `ShmRig` must not allocate: counted by a
 //! global allocator, per thread, over thousands of periods against a real `eha-sim`.
 
 mod common;
@@ -9,7 +9,8 @@ use std::time::Duration;
 
 use common::{shm_config, spawn_sim, unique_instance};
 use eha_hal::shm::{ShmMode, ShmRig};
-use eha_hal::{Lifecycle, PositionSensor, PumpActuator, TruthTap};
+use eha_hal::pacing::RigPacing;
+use eha_hal::{Actuator, Lifecycle, PositionSensor, TruthTap};
 
 struct CountingAllocator;
 
@@ -50,6 +51,7 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 fn periods(rig: &mut ShmRig, n: usize, pause: Option<Duration>) -> u64 {
     let mut x = 0.0;
     for _ in 0..n {
+        rig.await_period().unwrap();
         let s = rig.read().unwrap();
         if s.position.is_finite() {
             x = s.position;

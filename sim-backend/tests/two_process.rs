@@ -8,13 +8,20 @@ use std::time::Duration;
 
 use common::{Proc, shm_config, spawn_sim, unique_instance};
 use eha_hal::shm::{ShmError, ShmMode, ShmRig};
+use eha_hal::pacing::RigPacing;
 use eha_hal::{
-    Error as _, ErrorKind, Lifecycle, LifecycleState, PositionSensor, PumpActuator, TruthTap,
+    Actuator, Error as _, ErrorKind, Lifecycle, LifecycleState, PositionSensor, Sample, TruthTap,
 };
 use eha_sim::{InProcessRig, SimRigConfig};
 
 fn connect(instance: &str, mode: ShmMode) -> ShmRig {
     ShmRig::connect(shm_config(instance, mode)).expect("connect to eha-sim")
+}
+
+/// The next lockstep period's sample: wait for the simulator, then read.
+fn next(rig: &mut ShmRig) -> Result<Sample, ShmError> {
+    rig.await_period()?;
+    rig.read()
 }
 
 /// 500 periods of a proportional law towards 10 mm: the piston gets there, every sample
@@ -34,7 +41,7 @@ fn lockstep_closed_loop_moves_the_piston_with_contiguous_seqs() {
     assert_eq!(s.position, 0.0);
     for k in 1..=500u64 {
         rig.write(2000.0 * (target - s.position)).unwrap();
-        s = rig.read().unwrap();
+        s = next(&mut rig).unwrap();
         assert_eq!(s.seq, k, "seq numbers must be contiguous");
         assert!((s.t - k as f64 * 1e-3).abs() < 1e-12);
         let truth = rig.truth().unwrap();
@@ -86,6 +93,9 @@ impl<R: eha_hal::Rig> RigDyn for R {
     }
     fn step(&mut self, u: f64) -> (u64, u64, f64) {
         self.write(u).map_err(|e| e.to_string()).unwrap();
+        if let Some(mut p) = self.rig_pacing() {
+            p.await_period().map_err(|e| e.to_string()).unwrap();
+        }
         let s = self.read().map_err(|e| e.to_string()).unwrap();
         (s.seq, s.t.to_bits(), s.position)
     }
@@ -144,7 +154,7 @@ fn configure_again_replays_the_same_run() {
         let run: Vec<f64> = (0..200)
             .map(|k| {
                 rig.write(if k < 100 { 4.0 } else { -3.0 }).unwrap();
-                rig.read().unwrap().position
+                next(&mut rig).unwrap().position
             })
             .collect();
         rig.deactivate().unwrap();
@@ -237,7 +247,7 @@ fn helper_client_that_gets_killed() {
     rig.activate().unwrap();
     for _ in 0..10 {
         rig.write(1.0).unwrap();
-        rig.read().unwrap();
+        next(&mut rig).unwrap();
     }
     println!("helper connected");
     std::thread::sleep(Duration::from_secs(120));
@@ -287,7 +297,7 @@ fn lockstep_peer_timeout_makes_the_sim_exit() {
     // The client learns it on its next wait.
     rig.activate().unwrap();
     rig.write(0.0).unwrap();
-    let e = rig.read().unwrap_err();
+    let e = next(&mut rig).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Disconnected, "{e}");
 }
 
@@ -327,7 +337,7 @@ fn injected_nan_reaches_the_client_as_nan() {
     rig.activate().unwrap();
     for k in 1..=10u64 {
         rig.write(0.0).unwrap();
-        let s = rig.read().unwrap();
+        let s = next(&mut rig).unwrap();
         assert_eq!(s.position.is_nan(), (5..7).contains(&k), "seq {k}: {s:?}");
     }
     rig.shutdown().unwrap();
@@ -389,11 +399,11 @@ fn a_killed_simulator_is_reported_and_replaced() {
     rig.configure().unwrap();
     rig.activate().unwrap();
     rig.write(1.0).unwrap();
-    rig.read().unwrap();
+    next(&mut rig).unwrap();
     sim.child.kill().unwrap();
     sim.child.wait().unwrap();
     rig.write(1.0).unwrap();
-    let e = rig.read().unwrap_err();
+    let e = next(&mut rig).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Disconnected, "{e}");
     assert!(matches!(e, ShmError::SimulatorGone { .. }), "{e}");
     drop(rig);

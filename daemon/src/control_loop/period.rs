@@ -4,17 +4,17 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use eha_config::OverrunPolicy;
 use eha_control::controller::ControlInput;
+use eha_control::estimator::StateEstimate;
 use eha_control::reference::Reference;
-use eha_hal::{Error as _, Rig};
+use eha_hal::pacing::{Pacer, Wake, now_ns};
+use eha_hal::{EnableOutput as _, EstopInput as _, HalCall, Rig, TruthState};
 
 use super::board::{Ack, AckResult, LoopStatus};
 use super::mailbox::{ReferenceSlot, Request};
 use super::safety::SafetyAck;
 use super::switching::SwitchRequest;
-use super::{HalCall, LoopFault, LoopParts, LoopSettings, LoopStats};
-use crate::rt;
+use super::{LoopFault, LoopParts, LoopSettings, LoopStats};
 use crate::service::api::Lifecycle;
 use crate::supervisor::{Accepted, Refused, Supervisor};
 use crate::telemetry::TickRecord;
@@ -41,6 +41,8 @@ pub(super) struct LoopState {
     retired: Option<Reference>,
     /// The record of the last period (the final safe write's record starts from it).
     last_record: TickRecord,
+    /// The enable output is set (a rig without one: never).
+    pub enabled: bool,
 }
 
 impl LoopState {
@@ -61,6 +63,7 @@ impl LoopState {
             status: LoopStatus::default(),
             retired: None,
             last_record: TickRecord::default(),
+            enabled: false,
         }
     }
 
@@ -102,192 +105,390 @@ impl LoopState {
     }
 }
 
+/// The run ends here: `first_error` says why.
+pub(super) struct Halt;
+
+/// What the read step found.
+#[derive(Clone, Copy)]
+struct Measured {
+    y: f64,
+    seq: u64,
+    /// A new sample (a stale one is last period's position: for the EKF, no measurement).
+    fresh: bool,
+}
+
+/// What happened at the tick boundary.
+#[derive(Clone, Copy)]
+struct Boundary {
+    /// Another controller (or a new one) runs from this tick.
+    switched: bool,
+    /// The rig was armed at this tick by a request (not by the run's auto-arm at tick 0).
+    armed_now: bool,
+}
+
 /// The periods themselves.
 pub(super) fn run_periods<R: Rig>(
     rig: &mut R,
     parts: &mut LoopParts,
     s: &LoopSettings,
+    pacer: &Pacer,
     producer: &mut rtrb::Producer<TickRecord>,
     stop: &AtomicBool,
     st: &mut LoopState,
 ) {
-    let ts = s.period_ns as f64 * 1e-9;
-    let t0 = rt::now_ns();
     while st.k < s.periods && !stop.load(Ordering::Relaxed) {
-        let k = st.k;
-        let scheduled = t0 + k * s.period_ns;
-        if !s.lockstep {
-            rt::sleep_until_ns(scheduled);
-        }
-        let woke = rt::now_ns();
-
-        // Read, and check the sample.
-        let mut fresh = true;
-        let (y, seq) = match rig.read() {
-            Ok(sample) => {
-                if sample.seq == st.last_seq {
-                    st.stats.stale_samples += 1;
-                    fresh = false;
-                }
-                st.last_seq = sample.seq;
-                st.supervisor.on_sample(k, sample.seq, sample.position);
-                (sample.position, sample.seq)
-            }
-            Err(e) => {
-                st.supervisor.on_read_error(k, e.kind());
-                if s.stop_on_trip {
-                    let fault = LoopFault::Hal {
-                        during: HalCall::Read,
-                        kind: e.kind(),
-                        at_tick: k,
-                    };
-                    st.first_error = Some((fault, format!("{fault}: {e}")));
-                    return;
-                }
-                (f64::NAN, st.last_seq)
-            }
-        };
-        if y.is_finite() {
-            st.last_position = y;
-        }
-        let truth = rig.truth();
-        let c0 = rt::now_ns();
-
-        // Requests at the tick boundary: lifecycle, references, controller switches.
-        let was_armed = st.supervisor.applies_command();
-        if s.auto_arm && k == 0 {
-            // The run's controllers are freshly built: their initial state is the start from
-            // rest, so no bumpless initialisation (and the run is the same as before).
-            let _ = st.supervisor.arm(k);
-        }
-        // While the rig is not driven (from the period after it stopped being armed) the
-        // reference holds where the piston is, so that arming starts from there; without a
-        // valid position it holds its own current value.
-        if !st.supervisor.applies_command() {
-            let hold = if st.last_position.is_finite() {
-                st.last_position
-            } else {
-                st.reference.at(k).r
-            };
-            if let Some(old) = st.reference.hold(hold) {
-                retire(parts, st, old);
-            }
-        }
-        take_requests(parts, st, k);
-        take_safety(parts, st, k);
-        let switched = switch_due(k, parts, &mut st.next_scheduled, &mut st.stats);
-        let armed_now = st.supervisor.applies_command() && !was_armed && !(s.auto_arm && k == 0);
-
-        let reference = st.reference.at(k);
-        let reference_next = st.reference.at(k + 1);
-        let t = k as f64 * ts;
-        // A stale sample (real time: the simulator's period and ours are not synchronised) is
-        // last period's position: for the EKF it is a missing measurement, not a new one.
-        let estimate = parts.ekf.step(if fresh { y } else { f64::NAN }, st.u_prev);
-        let input = ControlInput {
-            t,
-            reference,
-            reference_next,
-            measured: y,
-            estimate,
-            u_prev: st.u_prev,
-        };
-        let u_raw = if st.supervisor.applies_command() {
-            let controller = parts.bank.active_mut();
-            if armed_now || switched {
-                // Bank entries come back with the state of their last stint: start afresh,
-                // from the command applied last (0 V when arming).
-                controller.reset();
-                controller.init_bumpless(&input, st.u_prev);
-            }
-            controller.step(&input)
-        } else {
-            0.0
-        };
-        let u = st
-            .supervisor
-            .command(k, u_raw, reference.r, reference.dr, y, parts.bank.active());
-        let compute_ns = rt::now_ns() - c0;
-
-        // Write: the controller's command when armed, else the safe command.
-        let written = if st.supervisor.applies_command() {
-            rig.write(u).map(|()| u)
-        } else {
-            rig.write_safe().map(|()| 0.0)
-        };
-        match written {
-            Ok(v) => {
-                st.supervisor.on_written(k, v);
-                st.u_prev = v;
-            }
-            Err(e) => {
-                st.supervisor.on_write_error(k, e.kind());
-                if s.stop_on_trip {
-                    let fault = LoopFault::Hal {
-                        during: HalCall::Write,
-                        kind: e.kind(),
-                        at_tick: k,
-                    };
-                    st.first_error = Some((fault, format!("{fault}: {e}")));
-                    return;
-                }
-                // The period may still be open (lockstep refuses a second write only after
-                // a successful one): end it with the safe command.
-                if rig.write_safe().is_ok() {
-                    st.supervisor.on_safe_written_after_error(k);
-                }
-                st.u_prev = 0.0;
-            }
-        }
-        let u_written = st.u_prev;
-
-        let (x_true, v_true, p1, p2) = match truth {
-            Some(tr) => (tr.x, tr.v, tr.p1, tr.p2),
-            None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
-        };
-        let x_for_error = if x_true.is_finite() { x_true } else { y };
-        let record = TickRecord {
-            k,
-            t,
-            r: reference.r,
-            dr: reference.dr,
-            y,
-            sample_seq: seq,
-            x_hat: estimate.x,
-            v_hat: estimate.v,
-            a_hat: estimate.a,
-            x_true,
-            v_true,
-            p1,
-            p2,
-            u_raw,
-            u: u_written,
-            e: reference.r - x_for_error,
-            saturated: u_raw.abs() >= s.supervisor.max_volts || !u_raw.is_finite(),
-            controller: parts.bank.active(),
-            switched,
-            lateness_ns: if s.lockstep {
-                0
-            } else {
-                woke.saturating_sub(scheduled)
-            },
-            compute_ns,
-        };
-        st.last_record = record;
-        push_record(producer, record, s.lockstep, &mut st.stats);
-
-        st.stats.ticks += 1;
-        st.k += 1;
-        let overran = !s.lockstep && account_overrun(t0, &mut st.k, s, &mut st.stats);
-        st.supervisor.on_period_end(k, overran);
-        publish(parts, st, k, t, y, reference.r, u_written);
-        if s.stop_on_trip && st.supervisor.state() == Lifecycle::Fault {
-            let fault = LoopFault::Tripped { at_tick: k };
-            // No formatting here: the run's report words the trip.
-            st.first_error = Some((fault, String::new()));
+        if one_period(rig, parts, s, pacer, producer, st).is_err() {
             return;
         }
     }
+}
+
+/// One period: wait, read, check, take requests, estimate, control, supervise, write,
+/// record, account. The supervisor sees each step's result once.
+#[inline]
+fn one_period<R: Rig>(
+    rig: &mut R,
+    parts: &mut LoopParts,
+    s: &LoopSettings,
+    pacer: &Pacer,
+    producer: &mut rtrb::Producer<TickRecord>,
+    st: &mut LoopState,
+) -> Result<(), Halt> {
+    let k = st.k;
+    let wake = wait(rig, pacer, s, st, k)?;
+    let m = read(rig, s, st, k)?;
+    check_estop_input(rig, s, st, k)?;
+    let truth = rig.truth();
+    let c0 = now_ns();
+    let boundary = take_boundary(parts, s, st, k);
+    let reference = st.reference.at(k);
+    let estimate = parts.ekf.step(if m.fresh { m.y } else { f64::NAN }, st.u_prev);
+    let u_raw = control(parts, st, s, k, &m, estimate, boundary);
+    let u = st
+        .supervisor
+        .command(k, u_raw, reference.r, reference.dr, m.y, parts.bank.active());
+    let compute_ns = now_ns() - c0;
+    write(rig, s, st, k, u)?;
+    let facts = Facts {
+        k,
+        m,
+        truth,
+        estimate,
+        u_raw,
+        boundary,
+        wake,
+        compute_ns,
+    };
+    record(parts, s, pacer, producer, st, &facts);
+    account(pacer, st, k);
+    publish(parts, st, k, k as f64 * ts(s), m.y, reference.r, st.u_prev);
+    if s.stop_on_trip && st.supervisor.state() == Lifecycle::Fault {
+        // No formatting here: the run's report words the trip.
+        st.first_error = Some((LoopFault::Tripped { at_tick: k }, String::new()));
+        return Err(Halt);
+    }
+    Ok(())
+}
+
+#[inline]
+fn ts(s: &LoopSettings) -> f64 {
+    s.period_ns as f64 * 1e-9
+}
+
+/// A HAL call failed: the supervisor hears of it; a run of `ehad` ends on it.
+#[inline]
+fn hal_failed<E: eha_hal::Error>(
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+    during: HalCall,
+    e: &E,
+) -> Result<(), Halt> {
+    match during {
+        HalCall::Write | HalCall::Enable => st.supervisor.on_write_error(k, e.kind()),
+        _ => st.supervisor.on_read_error(k, e.kind()),
+    }
+    if s.stop_on_trip {
+        let fault = LoopFault::Hal {
+            during,
+            kind: e.kind(),
+            at_tick: k,
+        };
+        st.first_error = Some((fault, format!("{fault}: {e}")));
+        return Err(Halt);
+    }
+    Ok(())
+}
+
+/// Waits for the period to start: on the loop's clock, or for the rig.
+#[inline]
+fn wait<R: Rig>(
+    rig: &mut R,
+    pacer: &Pacer,
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+) -> Result<Wake, Halt> {
+    match pacer.wait(rig, k) {
+        Ok(w) => Ok(w),
+        Err(e) => {
+            hal_failed(s, st, k, HalCall::AwaitPeriod, &e)?;
+            let now = now_ns();
+            Ok(Wake {
+                scheduled_ns: now,
+                woke_ns: now,
+            })
+        }
+    }
+}
+
+/// Reads the sample; the supervisor checks it.
+#[inline]
+fn read<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64) -> Result<Measured, Halt> {
+    let m = match rig.read() {
+        Ok(sample) => {
+            if sample.status.stale {
+                st.stats.stale_samples += 1;
+            }
+            st.last_seq = sample.seq;
+            st.supervisor.on_sample(k, sample.seq, sample.position);
+            Measured {
+                y: sample.position,
+                seq: sample.seq,
+                fresh: !sample.status.stale,
+            }
+        }
+        Err(e) => {
+            hal_failed(s, st, k, HalCall::Read, &e)?;
+            Measured {
+                y: f64::NAN,
+                seq: st.last_seq,
+                fresh: true,
+            }
+        }
+    };
+    if m.y.is_finite() {
+        st.last_position = m.y;
+    }
+    Ok(m)
+}
+
+/// The hardware e-stop input, on a rig that has one.
+#[inline]
+fn check_estop_input<R: Rig>(
+    rig: &mut R,
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+) -> Result<(), Halt> {
+    let Some(mut input) = rig.estop_input() else {
+        return Ok(());
+    };
+    match input.estop_asserted() {
+        Ok(asserted) => {
+            st.supervisor.on_estop_input(k, asserted);
+            Ok(())
+        }
+        Err(e) => hal_failed(s, st, k, HalCall::EstopInput, &e),
+    }
+}
+
+/// Requests at the tick boundary: lifecycle, references, controller switches.
+#[inline]
+fn take_boundary(parts: &mut LoopParts, s: &LoopSettings, st: &mut LoopState, k: u64) -> Boundary {
+    let was_armed = st.supervisor.applies_command();
+    if s.auto_arm && k == 0 {
+        // The run's controllers are freshly built: their initial state is the start from
+        // rest, so no bumpless initialisation (and the run is the same as before).
+        let _ = st.supervisor.arm(k);
+    }
+    // While the rig is not driven (from the period after it stopped being armed) the
+    // reference holds where the piston is, so that arming starts from there; without a
+    // valid position it holds its own current value.
+    if !st.supervisor.applies_command() {
+        let hold = if st.last_position.is_finite() {
+            st.last_position
+        } else {
+            st.reference.at(k).r
+        };
+        if let Some(old) = st.reference.hold(hold) {
+            retire(parts, st, old);
+        }
+    }
+    take_requests(parts, st, k);
+    take_safety(parts, st, k);
+    let switched = switch_due(k, parts, &mut st.next_scheduled, &mut st.stats);
+    let armed_now = st.supervisor.applies_command() && !was_armed && !(s.auto_arm && k == 0);
+    Boundary {
+        switched,
+        armed_now,
+    }
+}
+
+/// The active controller's command, when the supervisor lets commands through.
+#[inline]
+fn control(
+    parts: &mut LoopParts,
+    st: &mut LoopState,
+    s: &LoopSettings,
+    k: u64,
+    m: &Measured,
+    estimate: StateEstimate,
+    b: Boundary,
+) -> f64 {
+    if !st.supervisor.applies_command() {
+        return 0.0;
+    }
+    let input = ControlInput {
+        t: k as f64 * ts(s),
+        reference: st.reference.at(k),
+        reference_next: st.reference.at(k + 1),
+        measured: m.y,
+        estimate,
+        u_prev: st.u_prev,
+    };
+    let controller = parts.bank.active_mut();
+    if b.armed_now || b.switched {
+        // Bank entries come back with the state of their last stint: start afresh, from
+        // the command applied last (0 V when arming).
+        controller.reset();
+        controller.init_bumpless(&input, st.u_prev);
+    }
+    controller.step(&input)
+}
+
+/// Writes the command when the supervisor applies it, else the safe command; the enable
+/// output goes up before a driven write and down after a safe one.
+#[inline]
+fn write<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64, u: f64) -> Result<(), Halt> {
+    let drive = st.supervisor.applies_command();
+    if drive && !st.enabled {
+        set_enable(rig, s, st, k, true)?;
+    }
+    let written = if st.supervisor.applies_command() {
+        rig.write(u).map(|()| u)
+    } else {
+        rig.write_safe().map(|()| 0.0)
+    };
+    match written {
+        Ok(v) => {
+            st.supervisor.on_written(k, v);
+            st.u_prev = v;
+        }
+        Err(e) => {
+            hal_failed(s, st, k, HalCall::Write, &e)?;
+            // A failed write may leave the last command in force: command 0 V.
+            if rig.write_safe().is_ok() {
+                st.supervisor.on_safe_written_after_error(k);
+            }
+            st.u_prev = 0.0;
+        }
+    }
+    if !st.supervisor.applies_command() && st.enabled {
+        set_enable(rig, s, st, k, false)?;
+    }
+    Ok(())
+}
+
+/// Sets the enable output of a rig that has one.
+#[inline]
+fn set_enable<R: Rig>(
+    rig: &mut R,
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+    on: bool,
+) -> Result<(), Halt> {
+    let Some(mut output) = rig.enable_output() else {
+        return Ok(());
+    };
+    match output.set_enabled(on) {
+        Ok(()) => {
+            st.enabled = on;
+            Ok(())
+        }
+        Err(e) => hal_failed(s, st, k, HalCall::Enable, &e),
+    }
+}
+
+/// What a period's record is made of, beside the loop state.
+#[derive(Clone, Copy)]
+struct Facts {
+    k: u64,
+    m: Measured,
+    truth: Option<TruthState>,
+    estimate: StateEstimate,
+    u_raw: f64,
+    boundary: Boundary,
+    wake: Wake,
+    compute_ns: u64,
+}
+
+/// The period's telemetry record.
+#[inline]
+fn record(
+    parts: &LoopParts,
+    s: &LoopSettings,
+    pacer: &Pacer,
+    producer: &mut rtrb::Producer<TickRecord>,
+    st: &mut LoopState,
+    f: &Facts,
+) {
+    let Facts {
+        k,
+        m,
+        truth,
+        estimate,
+        u_raw,
+        boundary: b,
+        wake,
+        compute_ns,
+    } = *f;
+    let reference = st.reference.at(k);
+    let (x_true, v_true, p1, p2) = match truth {
+        Some(tr) => (tr.x, tr.v, tr.p1, tr.p2),
+        None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
+    };
+    let x_for_error = if x_true.is_finite() { x_true } else { m.y };
+    let record = TickRecord {
+        k,
+        t: k as f64 * ts(s),
+        r: reference.r,
+        dr: reference.dr,
+        y: m.y,
+        sample_seq: m.seq,
+        x_hat: estimate.x,
+        v_hat: estimate.v,
+        a_hat: estimate.a,
+        x_true,
+        v_true,
+        p1,
+        p2,
+        u_raw,
+        u: st.u_prev,
+        e: reference.r - x_for_error,
+        saturated: u_raw.abs() >= s.supervisor.max_volts || !u_raw.is_finite(),
+        controller: parts.bank.active(),
+        switched: b.switched,
+        lateness_ns: wake.lateness_ns(),
+        compute_ns,
+    };
+    st.last_record = record;
+    push_record(producer, record, pacer.real_time(), &mut st.stats);
+}
+
+/// Counts the period, and an overrun into the next one; the supervisor hears of both.
+#[inline]
+fn account(pacer: &Pacer, st: &mut LoopState, k: u64) {
+    st.stats.ticks += 1;
+    let end = pacer.end(k + 1);
+    if end.overran() {
+        st.stats.overruns += 1;
+        st.stats.max_overrun_ns = st.stats.max_overrun_ns.max(end.overrun_ns);
+        st.stats.missed_periods += end.next - (k + 1);
+    }
+    st.k = end.next;
+    st.supervisor.on_period_end(k, end.overran());
 }
 
 /// A reference the loop no longer follows leaves without being freed here: out through the
@@ -456,19 +657,19 @@ fn switch_due(k: u64, parts: &mut LoopParts, next: &mut usize, stats: &mut LoopS
     changed
 }
 
-/// Lockstep runs are not real-time: there the loop waits for the writer, so no record is
-/// lost. In real time a full ring drops the record and counts it.
+/// A loop that is not held to wall-clock time (a lockstep simulator paces it) waits for the
+/// writer, so no record is lost. In real time a full ring drops the record and counts it.
 #[inline]
 pub(super) fn push_record(
     producer: &mut rtrb::Producer<TickRecord>,
     mut record: TickRecord,
-    lockstep: bool,
+    real_time: bool,
     stats: &mut LoopStats,
 ) {
     loop {
         match producer.push(record) {
             Ok(()) => return,
-            Err(rtrb::PushError::Full(back)) if lockstep && !producer.is_abandoned() => {
+            Err(rtrb::PushError::Full(back)) if !real_time && !producer.is_abandoned() => {
                 record = back;
                 std::thread::yield_now();
             }
@@ -480,22 +681,3 @@ pub(super) fn push_record(
     }
 }
 
-/// After period k-1's work: did it spill into period k?
-#[inline]
-fn account_overrun(t0: u64, k: &mut u64, s: &LoopSettings, stats: &mut LoopStats) -> bool {
-    let end = rt::now_ns();
-    let next_start = t0 + *k * s.period_ns;
-    if end <= next_start {
-        return false;
-    }
-    stats.overruns += 1;
-    stats.max_overrun_ns = stats.max_overrun_ns.max(end - next_start);
-    if s.overrun_policy == OverrunPolicy::Skip {
-        // Resume at the first period boundary still ahead of us.
-        // Never past the end of the run, so that ticks + missed periods = periods.
-        let resume = (end - t0).div_ceil(s.period_ns).min(s.periods);
-        stats.missed_periods += resume - *k;
-        *k = resume;
-    }
-    true
-}

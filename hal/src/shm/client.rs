@@ -18,10 +18,11 @@ use super::error::{Channel, InstanceName, IpcCause, ShmError};
 use super::liveness::{self, PeerHooks};
 use super::protocol::{self, ServiceNames, ShmMode, ShmService};
 use super::wait;
-use crate::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
+use crate::msg::{CommandKind, CommandMsg, SAMPLE_VALID, SampleMsg, TruthMsg};
+use crate::pacing::RigPacing;
 use crate::{
-    ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, TruthState,
-    TruthTap,
+    Actuator, ErrorType, Lifecycle, LifecycleState, PositionSensor, Rig, Sample, SampleStatus,
+    TruthState, TruthTap, Unsupported,
 };
 
 /// Settings of a [`ShmRig`].
@@ -58,13 +59,14 @@ type Sub<T> = Subscriber<ShmService, T, ()>;
 
 /// The iceoryx2 client of `eha-sim`. Implements the HAL traits (hence `Rig`).
 ///
-/// Lockstep semantics: every `write`/`write_safe` ends the current period (the simulator
-/// advances one period and publishes the next sample); `read` returns the current period's
-/// sample, blocking until it has arrived. Reading twice in a period returns the same sample
-/// (same `seq`); writing twice is refused (`AlreadyCommanded`); `write_safe` after a `write`
-/// in the same period does nothing (the plant only moves on a command, and the next one
-/// will be zero unless the rig is active again). Real time: `read` never blocks and `write`
-/// replaces the command the simulator holds.
+/// Lockstep (the rig paces the loop, [`RigPacing`]): every `write`/`write_safe` ends the
+/// current period (the simulator advances one period and publishes the next sample);
+/// `await_period` blocks until that sample has arrived and `read` returns it. Reading twice
+/// in a period returns the same sample (same `seq`, `stale`); writing twice is refused
+/// (`AlreadyCommanded`); `write_safe` after a `write` in the same period does nothing (the
+/// plant only moves on a command, and the next one will be zero unless the rig is active
+/// again). Real time (no rig pacing: the loop keeps time): `read` returns the newest sample
+/// and `write` replaces the command the simulator holds.
 ///
 /// `read`, `write`, `write_safe` and `truth` neither allocate nor log; only their error paths
 /// (a timeout's check whether the simulator is still alive) may allocate.
@@ -82,6 +84,8 @@ pub struct ShmRig {
     current: Option<SampleMsg>,
     /// Lockstep: a command for `current` was sent and the next sample is not yet read.
     awaiting: bool,
+    /// The sequence number `read` returned last (for `status.stale`).
+    last_read: Option<u64>,
     /// Real time: when `current` last changed.
     last_new_sample: Instant,
     /// Truth of the latest period whose sample has been read.
@@ -98,7 +102,7 @@ pub struct ShmRig {
     /// Serial of the last command sent.
     serial: u32,
     // Ports before services before the node: fields drop in declaration order.
-    command_entry: EntryHandleMut<ShmService, u64, Command>,
+    command_entry: EntryHandleMut<ShmService, u64, CommandMsg>,
     _command_writer: Writer<ShmService, u64>,
     command_wake: Notifier<ShmService>,
     sample_sub: Sub<SampleMsg>,
@@ -166,7 +170,7 @@ impl ShmRig {
                 ));
             }
         };
-        let command_entry = match command_writer.entry::<Command>(&protocol::COMMAND_KEY) {
+        let command_entry = match command_writer.entry::<CommandMsg>(&protocol::COMMAND_KEY) {
             Ok(e) => e,
             // The key or the value type differs: another protocol version.
             Err(e @ EntryHandleMutError::EntryDoesNotExist) => {
@@ -232,6 +236,7 @@ impl ShmRig {
             state: LifecycleState::Unconfigured,
             current: None,
             awaiting: false,
+            last_read: None,
             last_new_sample: Instant::now(),
             latest_truth: None,
             pending_truth: None,
@@ -276,15 +281,20 @@ impl ShmRig {
     }
 
     fn decode(&self, m: &SampleMsg) -> Sample {
-        let position = if m.flags & SAMPLE_VALID != 0 {
-            m.counts as f64 * self.cfg.resolution_m
-        } else {
-            f64::NAN
-        };
+        let valid = m.flags & SAMPLE_VALID != 0;
         Sample {
             seq: m.seq,
             t: m.t_ns as f64 * 1e-9,
-            position,
+            position: if valid {
+                m.counts as f64 * self.cfg.resolution_m
+            } else {
+                f64::NAN
+            },
+            status: SampleStatus {
+                valid,
+                stale: self.last_read == Some(m.seq),
+                device_fault: None,
+            },
         }
     }
 
@@ -292,7 +302,7 @@ impl ShmRig {
     /// wakes the simulator.
     fn send(&mut self, kind: CommandKind, seq: u64, volts: f64) -> Result<(), ShmError> {
         self.serial = protocol::next_serial(self.serial);
-        let cmd = Command {
+        let cmd = CommandMsg {
             seq,
             volts,
             kind: kind as u32,
@@ -783,32 +793,26 @@ impl PositionSensor for ShmRig {
                 instance: self.instance,
             });
         }
-        match self.cfg.mode {
-            ShmMode::Lockstep => {
-                if self.awaiting {
+        if self.cfg.mode == ShmMode::Realtime {
+            let now = Instant::now();
+            match self.drain_samples()? {
+                Some(m) => {
+                    self.current = Some(m);
+                    self.last_new_sample = now;
+                }
+                None if now.duration_since(self.last_new_sample) > self.cfg.sample_timeout => {
                     let expected = self.current.map_or(0, |c| c.seq + 1);
-                    let msg = self.await_sample(expected, false)?;
-                    self.current = Some(msg);
-                    self.awaiting = false;
+                    return Err(self.timeout_or_gone(expected));
                 }
-            }
-            ShmMode::Realtime => {
-                let now = Instant::now();
-                match self.drain_samples()? {
-                    Some(m) => {
-                        self.current = Some(m);
-                        self.last_new_sample = now;
-                    }
-                    None if now.duration_since(self.last_new_sample) > self.cfg.sample_timeout => {
-                        let expected = self.current.map_or(0, |c| c.seq + 1);
-                        return Err(self.timeout_or_gone(expected));
-                    }
-                    None => {}
-                }
+                None => {}
             }
         }
         match self.current {
-            Some(m) => Ok(self.decode(&m)),
+            Some(m) => {
+                let sample = self.decode(&m);
+                self.last_read = Some(sample.seq);
+                Ok(sample)
+            }
             None => Err(ShmError::Timeout {
                 expected_seq: 0,
                 waited_ms: 0,
@@ -817,7 +821,48 @@ impl PositionSensor for ShmRig {
     }
 }
 
-impl PumpActuator for ShmRig {
+impl RigPacing for ShmRig {
+    /// Lockstep: waits for the sample of the period the last command started.
+    fn await_period(&mut self) -> Result<(), ShmError> {
+        self.require("await_period", &OPEN_STATES, "configure the rig first")?;
+        if self.peer_gone.load(Ordering::Acquire) {
+            return Err(ShmError::SimulatorGone {
+                instance: self.instance,
+            });
+        }
+        if self.cfg.mode == ShmMode::Lockstep && self.awaiting {
+            let expected = self.current.map_or(0, |c| c.seq + 1);
+            let msg = self.await_sample(expected, false)?;
+            self.current = Some(msg);
+            self.awaiting = false;
+        }
+        Ok(())
+    }
+}
+
+impl Rig for ShmRig {
+    type Enable<'a> = Unsupported<ShmError>;
+    type Estop<'a> = Unsupported<ShmError>;
+    type Truth<'a> = &'a mut ShmRig;
+    type Pacing<'a> = &'a mut ShmRig;
+
+    fn enable_output(&mut self) -> Option<Self::Enable<'_>> {
+        None
+    }
+    fn estop_input(&mut self) -> Option<Self::Estop<'_>> {
+        None
+    }
+    fn truth_tap(&mut self) -> Option<Self::Truth<'_>> {
+        Some(self)
+    }
+    /// Only in lockstep: in real time the simulator runs on its own clock and the loop
+    /// keeps time.
+    fn rig_pacing(&mut self) -> Option<Self::Pacing<'_>> {
+        (self.cfg.mode == ShmMode::Lockstep).then_some(self)
+    }
+}
+
+impl Actuator for ShmRig {
     fn write(&mut self, volts: f64) -> Result<(), ShmError> {
         self.require("write", &[LifecycleState::Active], "activate the rig first")?;
         if !volts.is_finite() {
@@ -872,6 +917,7 @@ impl Lifecycle for ShmRig {
         let first = self.await_sample(0, true)?;
         self.current = Some(first);
         self.awaiting = false;
+        self.last_read = None;
         self.last_new_sample = Instant::now();
         self.state = LifecycleState::Inactive;
         Ok(())

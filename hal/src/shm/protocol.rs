@@ -7,7 +7,7 @@
 //!
 //! | name                  | pattern    | payload           | writer -> reader |
 //! |-----------------------|------------|-------------------|------------------|
-//! | `eha/I/command`       | blackboard | `Command` (key 0) | daemon -> sim    |
+//! | `eha/I/command`       | blackboard | `CommandMsg` (key 0) | daemon -> sim    |
 //! | `eha/I/command/wake`  | event      |                   | daemon -> sim    |
 //! | `eha/I/sample`        | pub-sub    | `SampleMsg`       | sim -> daemon    |
 //! | `eha/I/truth`         | pub-sub    | `TruthMsg`        | sim -> daemon    |
@@ -44,7 +44,7 @@ use std::time::Duration;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::{blackboard, event, publish_subscribe};
 
-use crate::msg::{Command, CommandKind, SampleMsg, TruthMsg};
+use crate::msg::{CommandKind, CommandMsg, SampleMsg, TruthMsg};
 
 /// The iceoryx2 service flavour of both processes. The thread-safe variant, because the HAL's
 /// `Rig` must be `Send` (the daemon builds it on one thread and runs the loop on another);
@@ -90,7 +90,7 @@ pub fn mode_attribute(mode: ShmMode) -> AttributeVerifier {
 /// Key of the one entry of the `command` blackboard.
 pub const COMMAND_KEY: u64 = 0;
 /// What the command entry holds before a client writes; clients never send serial 0.
-pub const NO_COMMAND: Command = Command {
+pub const NO_COMMAND: CommandMsg = CommandMsg {
     seq: 0,
     volts: 0.0,
     kind: CommandKind::Drive as u32,
@@ -159,7 +159,7 @@ pub fn command_board_creator<S: iceoryx2::service::Service>(
     b: blackboard::Creator<u64, S>,
 ) -> blackboard::Creator<u64, S> {
     b.max_readers(MAX_COMMAND_READERS)
-        .add::<Command>(COMMAND_KEY, NO_COMMAND)
+        .add::<CommandMsg>(COMMAND_KEY, NO_COMMAND)
 }
 
 /// `eha/I/command` as a client opens it.

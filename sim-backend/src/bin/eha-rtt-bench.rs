@@ -14,10 +14,11 @@ use std::process::{Child, Command as Process, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use eha_hal::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
+use eha_hal::msg::{CommandKind, CommandMsg, SAMPLE_VALID, SampleMsg, TruthMsg};
 use eha_hal::shm::protocol::{self, ServiceNames};
 use eha_hal::shm::{ShmConfig, ShmMode, ShmRig, wait};
-use eha_hal::{Lifecycle, PositionSensor, PumpActuator, Rig};
+use eha_hal::pacing::RigPacing;
+use eha_hal::{Actuator, Lifecycle, PositionSensor, Rig};
 use eha_sim::{InProcessRig, SimRigConfig};
 use iceoryx2::port::listener::ListenerWaitError;
 
@@ -179,6 +180,9 @@ impl Transport {
             Transport::Iceoryx { rig, .. } => {
                 let t0 = Instant::now();
                 rig.write(1.0)?;
+                if let Some(p) = rig.rig_pacing() {
+                    p.await_period()?;
+                }
                 let s = rig.read()?;
                 let dt = t0.elapsed();
                 std::hint::black_box(s);
@@ -190,7 +194,7 @@ impl Transport {
                 next_seq,
                 ..
             } => {
-                let cmd = Command {
+                let cmd = CommandMsg {
                     seq: *next_seq,
                     volts: 1.0,
                     kind: 0,
@@ -221,7 +225,7 @@ impl Transport {
                 wait_exit(&mut echo)
             }
             Transport::Uds { sock, mut echo, .. } => {
-                let shutdown = Command {
+                let shutdown = CommandMsg {
                     seq: 0,
                     volts: 0.0,
                     kind: CommandKind::Shutdown as u32,
@@ -551,7 +555,7 @@ fn recv_hybrid(
     sock.recv(buf)
 }
 
-fn encode_command(c: &Command) -> [u8; 24] {
+fn encode_command(c: &CommandMsg) -> [u8; 24] {
     let mut b = [0u8; 24];
     b[..8].copy_from_slice(&c.seq.to_ne_bytes());
     b[8..16].copy_from_slice(&c.volts.to_ne_bytes());
@@ -560,8 +564,8 @@ fn encode_command(c: &Command) -> [u8; 24] {
     b
 }
 
-fn decode_command(b: &[u8]) -> Option<Command> {
-    Some(Command {
+fn decode_command(b: &[u8]) -> Option<CommandMsg> {
+    Some(CommandMsg {
         seq: u64::from_ne_bytes(b.get(..8)?.try_into().ok()?),
         volts: f64::from_ne_bytes(b.get(8..16)?.try_into().ok()?),
         kind: u32::from_ne_bytes(b.get(16..20)?.try_into().ok()?),
@@ -589,7 +593,7 @@ fn decode_sample(b: &[u8]) -> Option<SampleMsg> {
 }
 
 /// The answer to a command, as the simulator would give it (without a plant).
-fn echo_of(c: &Command) -> SampleMsg {
+fn echo_of(c: &CommandMsg) -> SampleMsg {
     let seq = if c.kind == CommandKind::Reset as u32 {
         0
     } else {
@@ -646,7 +650,7 @@ fn echo_iceoryx(instance: &str, spin: Duration) -> Result<(), BoxError> {
     let sample_wake =
         protocol::wake_qos(node.service_builder(&names.sample_wake).event()).open_or_create()?;
     let reader = command.reader_builder().create()?;
-    let entry = reader.entry::<Command>(&protocol::COMMAND_KEY)?;
+    let entry = reader.entry::<CommandMsg>(&protocol::COMMAND_KEY)?;
     let mut last_serial = entry.get().serial;
     let listener = command_wake.listener_builder().create()?;
     let sample_pub = sample.publisher_builder().create()?;
