@@ -48,6 +48,29 @@ pub trait ErrorType {
     type Error: Error;
 }
 
+/// What the device says about a sample, beside its value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SampleStatus {
+    /// The position is a measurement. When false the device flagged it invalid and the
+    /// position is NaN.
+    pub valid: bool,
+    /// No new sample since the previous read: `seq` is the same as last time and the
+    /// position is the old one.
+    pub stale: bool,
+    /// The device reported a fault (encoder counter error, CANopen emergency, ...); the code
+    /// is the device's own (documented per backend in docs/hal.md).
+    pub device_fault: Option<u32>,
+}
+
+impl SampleStatus {
+    /// A new, valid measurement without a device fault.
+    pub const FRESH: SampleStatus = SampleStatus {
+        valid: true,
+        stale: false,
+        device_fault: None,
+    };
+}
+
 /// One decoded position sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -55,8 +78,37 @@ pub struct Sample {
     pub seq: u64,
     /// Rig time of the sample [s].
     pub t: f64,
-    /// Position [m]; NaN when the rig flagged the sample invalid.
+    /// Position [m]; NaN when `status.valid` is false.
     pub position: f64,
+    /// Validity, staleness and device faults.
+    pub status: SampleStatus,
+}
+
+/// Which HAL call failed (in trips and loop faults). Displays as what the loop was doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum HalCall {
+    /// Waiting for the rig to advance one period (rig-paced backends).
+    AwaitPeriod,
+    /// `PositionSensor::read`.
+    Read,
+    /// `Actuator::write` or `Actuator::write_safe`.
+    Write,
+    /// `EnableOutput::set_enabled`.
+    Enable,
+    /// `EstopInput::estop_asserted`.
+    EstopInput,
+}
+
+impl core::fmt::Display for HalCall {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            HalCall::AwaitPeriod => "waiting for the rig's period",
+            HalCall::Read => "reading the sensor",
+            HalCall::Write => "writing the actuator",
+            HalCall::Enable => "setting the enable output",
+            HalCall::EstopInput => "reading the e-stop input",
+        })
+    }
 }
 
 /// The true plant state, known only to a simulated rig; for evaluation, never for control.

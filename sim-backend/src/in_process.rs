@@ -5,7 +5,7 @@
 use eha_hal::msg::{SAMPLE_VALID, SampleMsg};
 use eha_hal::{
     ErrorKind, ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample,
-    TruthState, TruthTap,
+    SampleStatus, TruthState, TruthTap,
 };
 use thiserror::Error;
 
@@ -99,6 +99,11 @@ impl InProcessRig {
             seq: m.seq,
             t: m.t_ns as f64 * 1e-9,
             position,
+            status: SampleStatus {
+                valid: position.is_finite(),
+                stale: false,
+                device_fault: None,
+            },
         }
     }
 }

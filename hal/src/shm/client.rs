@@ -20,8 +20,8 @@ use super::protocol::{self, ServiceNames, ShmMode, ShmService};
 use super::wait;
 use crate::msg::{Command, CommandKind, SAMPLE_VALID, SampleMsg, TruthMsg};
 use crate::{
-    ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, TruthState,
-    TruthTap,
+    ErrorType, Lifecycle, LifecycleState, PositionSensor, PumpActuator, Sample, SampleStatus,
+    TruthState, TruthTap,
 };
 
 /// Settings of a [`ShmRig`].
@@ -285,6 +285,11 @@ impl ShmRig {
             seq: m.seq,
             t: m.t_ns as f64 * 1e-9,
             position,
+            status: SampleStatus {
+                valid: position.is_finite(),
+                stale: false,
+                device_fault: None,
+            },
         }
     }
 
