@@ -5,6 +5,9 @@ use eha_control::model::friction::FrictionDrift;
 use eha_control::model::truth::TruthConfig;
 use serde::{Deserialize, Serialize};
 
+/// `[supervisor]` is the supervisor crate's own configuration type.
+pub use eha_supervisor::{MAX_OVERRUN_BURST, SupervisorConfig};
+
 /// A whole rig configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -444,67 +447,21 @@ impl Default for RecordingConfig {
     }
 }
 
-/// Most overruns a burst may count (the supervisor keeps their ticks in a fixed array).
-pub const MAX_OVERRUN_BURST: u32 = 64;
-
-/// The safety supervisor's limits. Every key may be omitted (the default is the shipped value,
-/// see `shipped/sim.toml` for the reasons).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SupervisorConfig {
-    /// Soft position limits [m] (mid-stroke is 0), inside the stroke: the measured position
-    /// and the reference must stay in [soft_min, soft_max].
-    pub soft_min: f64,
-    pub soft_max: f64,
-    /// Following error limit |r - y| <= min_ferror + ferror_per_speed |dr| (LinuxCNC's
-    /// MIN_FERROR and the slope of its FERROR ramp): [m] and [s] (m per m/s).
-    pub min_ferror: f64,
-    pub ferror_per_speed: f64,
-    /// Periods in a row without a new sample (same sequence number) before the sensor is stale.
-    pub stale_periods: u32,
-    /// Periods in a row with a new sample but the same reading while the pump was commanded at
-    /// least `frozen_min_volts` before the reading counts as frozen (also "stale").
-    pub frozen_periods: u32,
-    pub frozen_min_volts: f64,
-    /// A position step between two samples larger than this factor times what the pump's
-    /// maximum speed allows in the periods between them is a sensor fault.
-    pub jump_speed_factor: f64,
-    /// Trip when the command has been clamped at +/- max_volts for longer than this [s].
-    pub saturation_trip_s: f64,
-    /// Slew-rate limit of the command [V per period] (a limiter).
-    pub slew_v_per_period: f64,
-    /// Trip when the slew limiter has been active for longer than this [s]; omitted: never.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub slew_trip_s: Option<f64>,
-    /// Trip on `overrun_burst` overruns within `overrun_window` periods (real-time mode).
-    pub overrun_burst: u32,
-    pub overrun_window: u32,
-}
-
-impl Default for SupervisorConfig {
-    fn default() -> Self {
-        Self {
-            soft_min: -0.055,
-            soft_max: 0.055,
-            min_ferror: 0.012,
-            ferror_per_speed: 0.1,
-            stale_periods: 100,
-            frozen_periods: 25,
-            frozen_min_volts: 1.0,
-            jump_speed_factor: 3.0,
-            saturation_trip_s: 0.5,
-            slew_v_per_period: 20.0,
-            slew_trip_s: None,
-            overrun_burst: 50,
-            overrun_window: 500,
-        }
-    }
-}
-
 impl Config {
     /// Control period Ts [s].
     pub fn period(&self) -> f64 {
         1.0 / self.control_loop.rate_hz
+    }
+
+    /// The supervisor's limits: `[supervisor]` with what follows from the loop rate, the
+    /// pump's top speed and the actuator's saturation.
+    pub fn supervisor_limits(&self) -> eha_supervisor::Limits {
+        eha_supervisor::Limits::new(
+            self.supervisor,
+            self.period(),
+            self.eha_params().max_speed(),
+            self.actuator.max_volts,
+        )
     }
 
     /// The plant parameters as the maths crate takes them.

@@ -8,7 +8,7 @@
 //! the incoming one is reset, initialised bumplessly from this tick's input and the command
 //! applied last, and stepped in the same tick.
 //!
-//! Every period goes through the [supervisor](crate::supervisor): only an armed loop applies
+//! Every period goes through the [supervisor](eha_supervisor): only an armed loop applies
 //! the controller's output, and a trip makes the period's write (or, for a condition found
 //! after it, the next one) 0 V. Operator requests arrive through [`mailbox`] and are answered
 //! on the [`board`], which the loop updates every period; the loop never waits for either.
@@ -30,10 +30,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use eha_config::{Config, OverrunPolicy};
 use eha_control::estimator::Ekf;
 use eha_control::reference::Reference;
-use eha_hal::{ErrorKind, Rig};
+use eha_hal::{ErrorKind, HalCall, Rig};
+use eha_supervisor::{Limits, Supervisor};
 
 use crate::rt::{self, RtReport};
-use crate::supervisor::{Limits, Supervisor};
 use crate::telemetry::TickRecord;
 pub use bank::{ControllerBank, ControllerId};
 pub use board::{Ack, AckResult, LoopStatus, StatusBoard};
@@ -76,7 +76,7 @@ impl LoopSettings {
             overrun_policy: config.control_loop.overrun_policy,
             priority: config.control_loop.priority,
             cpu: config.control_loop.cpu,
-            supervisor: Limits::from_config(config),
+            supervisor: config.supervisor_limits(),
             auto_arm: true,
             stop_on_trip: true,
             record_final_write: false,
@@ -171,12 +171,6 @@ pub enum LoopFault {
     Tripped { at_tick: u64 },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HalCall {
-    Read,
-    Write,
-}
-
 impl std::fmt::Display for LoopFault {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -184,13 +178,7 @@ impl std::fmt::Display for LoopFault {
                 during,
                 kind,
                 at_tick,
-            } => {
-                let what = match during {
-                    HalCall::Read => "reading the sensor",
-                    HalCall::Write => "writing the actuator",
-                };
-                write!(f, "rig error ({kind}) while {what} at period {at_tick}")
-            }
+            } => write!(f, "rig error ({kind}) while {during} at period {at_tick}"),
             LoopFault::Panicked { at_tick } => {
                 write!(f, "the control loop panicked at period {at_tick}")
             }
@@ -423,7 +411,7 @@ mod tests {
             Some(LoopFault::Tripped { at_tick: 3 })
         );
         let trip = out.supervisor.trip().unwrap();
-        assert_eq!(trip.reason, crate::supervisor::TripReason::CommandNotFinite);
+        assert_eq!(trip.reason(), eha_supervisor::TripReason::CommandNotFinite);
         assert_eq!((trip.tick, trip.safe_at_tick), (3, Some(3)));
         let recs = drain(rx);
         assert_eq!(recs.len(), 4, "the run ends at the trip");

@@ -12,5 +12,4 @@ pub mod rt;
 pub mod run;
 pub mod service;
 pub mod sim_process;
-pub mod supervisor;
 pub mod telemetry;

@@ -15,6 +15,7 @@ use crate::control_loop::{self, LoopSettings};
 use crate::plot;
 use crate::report::{self, RunSummary};
 use crate::rt::{self, RtReport};
+use crate::service::Trip;
 use crate::sim_process::{self, SimProcess, SimProcessError};
 use crate::telemetry::{self, TelemetryError};
 
@@ -229,7 +230,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
     let trip = outcome
         .supervisor
         .trip()
-        .map(|t| t.to_trip(outcome.supervisor.limits(), &names));
+        .map(|t| Trip::from_event(&t, outcome.supervisor.limits(), &names));
     let sim_seconds = records.len() as f64 * config.period();
     let plot_path = opts.out_dir.join("run.svg");
     let summary = RunSummary {
@@ -254,7 +255,7 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
                 format!(
                     "supervisor trip at period {} ({}): {}",
                     t.tick,
-                    crate::supervisor::reason_name(t.reason),
+                    t.reason.name(),
                     t.detail
                 )
             }),

@@ -17,7 +17,7 @@ use eha_daemon::control_loop::schedule::{self, SwitchAt};
 use eha_daemon::control_loop::{
     Command, LoopSettings, Request, StatusBoard, run_on_current_thread,
 };
-use eha_daemon::supervisor::TripReason;
+use eha_daemon::service::TripReason;
 use eha_daemon::{assemble, telemetry};
 use eha_hal::Lifecycle;
 use eha_sim::{InProcessRig, SimRigConfig};
@@ -220,7 +220,10 @@ fn service_allocations(periods: u64, busy: bool) -> (u64, u64) {
         // The e-stop, then the NaN at 300 (the jump finds the rig in fault already).
         assert_eq!(trips, 2);
         let trip = outcome.supervisor.trip().unwrap();
-        assert_eq!((trip.reason, trip.tick), (TripReason::SensorNotFinite, 300));
+        assert_eq!(
+            (trip.reason(), trip.tick),
+            (TripReason::SensorNotFinite, 300)
+        );
         // Both references came back out to be dropped here.
         assert_eq!(commands.collect(), 2);
     }

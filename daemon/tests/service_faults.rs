@@ -10,7 +10,7 @@
 mod service_common;
 
 use eha_config::{Config, ReferenceConfig};
-use eha_daemon::service::{Lifecycle, Status, Trip, TripReason};
+use eha_daemon::service::{Status, SupervisorState, Trip, TripReason};
 use service_common::*;
 
 /// 5 mm sine at 1 Hz: the pump works all the time (|u| about 2 V).
@@ -76,7 +76,10 @@ fn drive_until_trip(
     // periods, i.e. before this status is read, so the lifecycle here is armed or already fault.
     let started = api.status();
     assert!(
-        matches!(started.lifecycle, Lifecycle::Armed | Lifecycle::Fault),
+        matches!(
+            started.lifecycle,
+            SupervisorState::Armed | SupervisorState::Fault
+        ),
         "{:?}",
         started.lifecycle
     );
@@ -91,7 +94,7 @@ fn drive_until_trip(
         until(&api, "the kill tick", |s| s.tick >= at);
         sim.kill();
     }
-    let status = until(&api, "a trip", |s| s.lifecycle == Lifecycle::Fault);
+    let status = until(&api, "a trip", |s| s.lifecycle == SupervisorState::Fault);
     let trip = status.trip.clone().expect("the status names the trip");
     assert!(!trip.detail.is_empty());
     until(&api, "a few periods after the trip", |s| {
@@ -132,7 +135,7 @@ fn a_nan_sample_trips_at_its_tick_and_reset_waits_for_a_valid_one() {
     refused(api.arm(), "reset");
     // The fault lasts: the sensor is still invalid.
     refused(api.reset(), "persists (sensor not finite)");
-    assert_eq!(api.status().lifecycle, Lifecycle::Fault);
+    assert_eq!(api.status().lifecycle, SupervisorState::Fault);
     api.shutdown();
     service.wait().unwrap();
 }
@@ -151,14 +154,14 @@ fn a_position_jump_trips_at_its_tick_then_reset_and_arm_work() {
     // The offset reading is the new baseline: nothing persists.
     api.reset().unwrap();
     api.arm().unwrap();
-    assert_eq!(api.status().lifecycle, Lifecycle::Armed);
+    assert_eq!(api.status().lifecycle, SupervisorState::Armed);
     api.shutdown();
     service.wait().unwrap();
 }
 
 #[test]
 fn a_frozen_reading_while_the_pump_drives_trips_as_stale() {
-    let limits = eha_daemon::supervisor::Limits::from_config(&Config::embedded_default());
+    let limits = Config::embedded_default().supervisor;
     // Frozen from period 0: harmless at rest, found as soon as the pump is driven. The step
     // saturates the pump, so the reading should change every period.
     let step = ReferenceConfig::QuasiStep {
@@ -198,7 +201,7 @@ fn a_frozen_reading_while_the_pump_drives_trips_as_stale() {
 
 #[test]
 fn a_reference_past_the_soft_limit_trips_where_it_leaves_the_band() {
-    let limits = eha_daemon::supervisor::Limits::from_config(&Config::embedded_default());
+    let limits = Config::embedded_default().supervisor;
     // A slow ramp to 58 mm, inside the 60 mm half stroke but past the 55 mm soft limit.
     let ramp = ReferenceConfig::QuasiStep {
         steps: vec![[0.0, 0.058]],
@@ -228,7 +231,7 @@ fn a_reference_past_the_soft_limit_trips_where_it_leaves_the_band() {
 
 #[test]
 fn a_step_the_pump_cannot_follow_trips_on_the_following_error() {
-    let limits = eha_daemon::supervisor::Limits::from_config(&Config::embedded_default());
+    let limits = Config::embedded_default().supervisor;
     // 50 mm in 10 ms: 9.4 m/s peak against the pump's 0.137 m/s.
     let step = ReferenceConfig::QuasiStep {
         steps: vec![[0.0, 0.05]],
@@ -266,7 +269,7 @@ fn the_estop_trips_at_the_tick_it_is_taken_and_latches_until_reset() {
     until(&api, "the pump at work", |st| st.tick > s.tick + 200);
     api.estop().unwrap();
     let s = api.status();
-    assert_eq!(s.lifecycle, Lifecycle::Fault);
+    assert_eq!(s.lifecycle, SupervisorState::Fault);
     assert!(s.estop_latched);
     let trip = s.trip.clone().unwrap();
     assert_eq!(trip.reason, TripReason::EStop);

@@ -9,7 +9,7 @@ mod service_common;
 use std::path::Path;
 
 use eha_config::ReferenceConfig;
-use eha_daemon::service::{Lifecycle, Refusal};
+use eha_daemon::service::{Refusal, SupervisorState};
 use service_common::*;
 
 #[test]
@@ -29,7 +29,7 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let heartbeat = service.heartbeat();
 
     let s = until(&api, "the first periods", |s| s.heartbeat >= 10);
-    assert_eq!(s.lifecycle, Lifecycle::Inactive);
+    assert_eq!(s.lifecycle, SupervisorState::Inactive);
     assert_eq!(s.command_volts, 0.0);
     let names: Vec<String> = api.controllers().into_iter().map(|c| c.name).collect();
     assert_eq!(names, ["hinf_pi_ff", "pid", "h2", "rsmc", "wang_smc"]);
@@ -75,7 +75,7 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let summary = api.record_stop().unwrap();
     let status = api.status();
     let stats = api.stats();
-    assert_eq!(status.lifecycle, Lifecycle::Armed);
+    assert_eq!(status.lifecycle, SupervisorState::Armed);
     assert!(
         status.trip.is_none() && status.last_trip.is_none(),
         "{status:?}"
@@ -133,7 +133,7 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let beats = heartbeat.load(std::sync::atomic::Ordering::Acquire);
     assert!(beats > summary.last_tick);
     api.disarm().unwrap();
-    assert_eq!(api.status().lifecycle, Lifecycle::Inactive);
+    assert_eq!(api.status().lifecycle, SupervisorState::Inactive);
     api.shutdown();
     let report = service.wait().unwrap();
     assert!(report.recordings.is_empty());

@@ -11,7 +11,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use eha_config::{ReferenceConfig, SimMode};
-use eha_daemon::service::Lifecycle;
+use eha_daemon::service::SupervisorState;
 use service_common::*;
 
 #[test]
@@ -63,7 +63,7 @@ fn a_few_seconds_in_real_time() {
     );
     assert!(matches!(
         status.lifecycle,
-        Lifecycle::Armed | Lifecycle::Fault
+        SupervisorState::Armed | SupervisorState::Fault
     ));
     api.shutdown();
     println!("{}", service.wait().unwrap());

@@ -8,8 +8,13 @@
 
 use std::sync::atomic::{AtomicU64, Ordering, fence};
 
+use eha_hal::{ErrorKind, HalCall};
+use eha_supervisor::{
+    Accepted, Refused, SoftLimitSource, StaleCause, SupervisorState, TripDetail, TripEvent,
+    TripReason,
+};
+
 use super::LoopStats;
-use crate::supervisor::{Accepted, Lifecycle, Refused, TripEvent, reason_code, reason_from_code};
 
 /// The reply of the loop to one request, by the request's id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -46,7 +51,7 @@ pub struct LoopStatus {
     pub t: f64,
     /// Periods completed (the heartbeat).
     pub heartbeat: u64,
-    pub lifecycle: Lifecycle,
+    pub lifecycle: SupervisorState,
     pub estop_latched: bool,
     pub trip: Option<TripEvent>,
     pub last_trip: Option<TripEvent>,
@@ -72,7 +77,7 @@ impl Default for LoopStatus {
             tick: 0,
             t: 0.0,
             heartbeat: 0,
-            lifecycle: Lifecycle::Unconfigured,
+            lifecycle: SupervisorState::Unconfigured,
             estop_latched: false,
             trip: None,
             last_trip: None,
@@ -91,7 +96,178 @@ impl Default for LoopStatus {
 }
 
 /// Words of an encoded [`LoopStatus`].
-const WORDS: usize = 35;
+const WORDS: usize = 33;
+
+/// Words of an encoded `Option<TripEvent>`: the head (present, reason, the detail's small
+/// fields), tick, safe tick and three payload words (see [`encode_detail`]).
+const TRIP_WORDS: usize = 6;
+
+/// A reason's code on the board: its index in [`TripReason::ALL`].
+fn reason_code(reason: TripReason) -> u8 {
+    TripReason::ALL
+        .iter()
+        .position(|r| *r == reason)
+        .unwrap_or(0) as u8
+}
+
+fn reason_from_code(code: u8) -> TripReason {
+    TripReason::ALL
+        .get(usize::from(code))
+        .copied()
+        .unwrap_or(TripReason::LoopPanic)
+}
+
+const HAL_CALLS: [HalCall; 5] = [
+    HalCall::Read,
+    HalCall::Write,
+    HalCall::AwaitPeriod,
+    HalCall::Enable,
+    HalCall::EstopInput,
+];
+
+const KINDS: [ErrorKind; 6] = [
+    ErrorKind::Disconnected,
+    ErrorKind::Timeout,
+    ErrorKind::InvalidData,
+    ErrorKind::NotActive,
+    ErrorKind::Io,
+    ErrorKind::Other,
+];
+
+fn index_of<T: PartialEq>(all: &[T], x: &T, default: usize) -> u64 {
+    all.iter().position(|a| a == x).unwrap_or(default) as u64
+}
+
+/// A trip detail as words: the head's share (a tag in bits 16..24, a HAL error kind in bits
+/// 24..32, a `u32` in bits 32..64; the caller adds the present bit and the reason in bits
+/// 8..16) and three payload words (`f64` bits or counts). No allocation.
+fn encode_detail(d: &TripDetail) -> (u64, [u64; 3]) {
+    let f = f64::to_bits;
+    let head = |tag: u64, kind: u64, n: u32| tag << 16 | kind << 24 | u64::from(n) << 32;
+    match *d {
+        TripDetail::EStop | TripDetail::EStopInput | TripDetail::LoopPanic => (0, [0; 3]),
+        TripDetail::FollowingError {
+            error_m,
+            limit_m,
+            dr_m_per_s,
+        } => (0, [f(error_m), f(limit_m), f(dr_m_per_s)]),
+        TripDetail::SoftLimit {
+            which,
+            value_m,
+            min_m,
+            max_m,
+        } => {
+            let tag = match which {
+                SoftLimitSource::Position => 0,
+                SoftLimitSource::Reference => 1,
+            };
+            (head(tag, 0, 0), [f(value_m), f(min_m), f(max_m)])
+        }
+        TripDetail::SensorStale {
+            cause: StaleCause::NoSample { periods },
+        } => (head(0, 0, periods), [0; 3]),
+        TripDetail::SensorStale {
+            cause:
+                StaleCause::Frozen {
+                    periods,
+                    position_m,
+                    command_v,
+                },
+        } => (head(1, 0, periods), [f(position_m), f(command_v), 0]),
+        TripDetail::SensorNotFinite { position_m } => (0, [f(position_m), 0, 0]),
+        TripDetail::DeviceFault { code } => (head(0, 0, code), [0; 3]),
+        TripDetail::PositionJump {
+            jump_m,
+            limit_m,
+            periods,
+        } => (0, [f(jump_m), f(limit_m), periods]),
+        TripDetail::CommandSaturation {
+            requested_v,
+            periods,
+        } => (0, [f(requested_v), periods, 0]),
+        TripDetail::SlewRate { command_v, periods } => (0, [f(command_v), periods, 0]),
+        TripDetail::Backend { during, kind } => {
+            let call = index_of(&HAL_CALLS, &during, 0);
+            let kind = index_of(&KINDS, &kind, KINDS.len() - 1);
+            (head(call, kind, 0), [0; 3])
+        }
+        TripDetail::OverrunBurst { overruns, window } => {
+            (head(0, 0, overruns), [u64::from(window), 0, 0])
+        }
+        TripDetail::CommandNotFinite { controller, value } => {
+            (head(0, 0, u32::from(controller)), [f(value), 0, 0])
+        }
+    }
+}
+
+/// The inverse of [`encode_detail`], for the reason in the head.
+fn decode_detail(reason: TripReason, head: u64, w: [u64; 3]) -> TripDetail {
+    let f = f64::from_bits;
+    let tag = (head >> 16 & 0xff) as usize;
+    let kind = (head >> 24 & 0xff) as usize;
+    let n = (head >> 32) as u32;
+    match reason {
+        TripReason::EStop => TripDetail::EStop,
+        TripReason::EStopInput => TripDetail::EStopInput,
+        TripReason::FollowingError => TripDetail::FollowingError {
+            error_m: f(w[0]),
+            limit_m: f(w[1]),
+            dr_m_per_s: f(w[2]),
+        },
+        TripReason::SoftLimit => TripDetail::SoftLimit {
+            which: if tag == 1 {
+                SoftLimitSource::Reference
+            } else {
+                SoftLimitSource::Position
+            },
+            value_m: f(w[0]),
+            min_m: f(w[1]),
+            max_m: f(w[2]),
+        },
+        TripReason::SensorStale if tag == 1 => TripDetail::SensorStale {
+            cause: StaleCause::Frozen {
+                periods: n,
+                position_m: f(w[0]),
+                command_v: f(w[1]),
+            },
+        },
+        TripReason::SensorStale => TripDetail::SensorStale {
+            cause: StaleCause::NoSample { periods: n },
+        },
+        TripReason::SensorNotFinite => TripDetail::SensorNotFinite {
+            position_m: f(w[0]),
+        },
+        TripReason::DeviceFault => TripDetail::DeviceFault { code: n },
+        TripReason::PositionJump => TripDetail::PositionJump {
+            jump_m: f(w[0]),
+            limit_m: f(w[1]),
+            periods: w[2],
+        },
+        TripReason::CommandSaturation => TripDetail::CommandSaturation {
+            requested_v: f(w[0]),
+            periods: w[1],
+        },
+        TripReason::SlewRate => TripDetail::SlewRate {
+            command_v: f(w[0]),
+            periods: w[1],
+        },
+        TripReason::BackendError => TripDetail::Backend {
+            during: HAL_CALLS.get(tag).copied().unwrap_or(HalCall::Read),
+            kind: KINDS.get(kind).copied().unwrap_or(ErrorKind::Other),
+        },
+        TripReason::OverrunBurst => TripDetail::OverrunBurst {
+            overruns: n,
+            window: w[0] as u32,
+        },
+        TripReason::CommandNotFinite => TripDetail::CommandNotFinite {
+            controller: n as u8,
+            value: f(w[0]),
+        },
+        // LoopPanic, and any reason newer than this board (the round-trip test covers
+        // every one in `TripReason::ALL`).
+        _ => TripDetail::LoopPanic,
+    }
+}
 
 struct Enc {
     w: [u64; WORDS],
@@ -113,16 +289,16 @@ impl Enc {
         match t {
             None => {
                 self.u(0);
-                self.i += 6;
+                self.i += TRIP_WORDS - 1;
             }
             Some(t) => {
-                self.u(1 | u64::from(reason_code(t.reason)) << 8);
+                let (head, payload) = encode_detail(&t.detail);
+                self.u(1 | u64::from(reason_code(t.reason())) << 8 | head);
                 self.u(t.tick);
                 self.u(t.safe_at_tick.map_or(u64::MAX, |s| s));
-                for v in t.values {
-                    self.f(v);
+                for w in payload {
+                    self.u(w);
                 }
-                self.u(t.count);
             }
         }
     }
@@ -144,38 +320,36 @@ impl Dec<'_> {
     fn trip(&mut self) -> Option<TripEvent> {
         let head = self.u();
         if head & 1 == 0 {
-            self.i += 6;
+            self.i += TRIP_WORDS - 1;
             return None;
         }
-        let reason = reason_from_code((head >> 8) as u8);
+        let reason = reason_from_code((head >> 8 & 0xff) as u8);
         let tick = self.u();
         let safe = self.u();
-        let values = [self.f(), self.f(), self.f()];
+        let payload = [self.u(), self.u(), self.u()];
         Some(TripEvent {
-            reason,
+            detail: decode_detail(reason, head, payload),
             tick,
             safe_at_tick: (safe != u64::MAX).then_some(safe),
-            values,
-            count: self.u(),
         })
     }
 }
 
-fn lifecycle_code(l: Lifecycle) -> u64 {
+fn lifecycle_code(l: SupervisorState) -> u64 {
     match l {
-        Lifecycle::Unconfigured => 0,
-        Lifecycle::Inactive => 1,
-        Lifecycle::Armed => 2,
-        Lifecycle::Fault => 3,
+        SupervisorState::Unconfigured => 0,
+        SupervisorState::Inactive => 1,
+        SupervisorState::Armed => 2,
+        SupervisorState::Fault => 3,
     }
 }
 
-fn lifecycle_from(c: u64) -> Lifecycle {
+fn lifecycle_from(c: u64) -> SupervisorState {
     match c {
-        1 => Lifecycle::Inactive,
-        2 => Lifecycle::Armed,
-        3 => Lifecycle::Fault,
-        _ => Lifecycle::Unconfigured,
+        1 => SupervisorState::Inactive,
+        2 => SupervisorState::Armed,
+        3 => SupervisorState::Fault,
+        _ => SupervisorState::Unconfigured,
     }
 }
 
@@ -362,7 +536,6 @@ impl StatusBoard {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::supervisor::TripReason;
     use std::sync::Arc;
 
     fn sample(i: u64) -> LoopStatus {
@@ -370,21 +543,24 @@ mod tests {
             tick: i,
             t: i as f64 * 1e-3,
             heartbeat: i + 1,
-            lifecycle: Lifecycle::Fault,
+            lifecycle: SupervisorState::Fault,
             estop_latched: true,
             trip: Some(TripEvent {
-                reason: TripReason::FollowingError,
+                detail: TripDetail::FollowingError {
+                    error_m: 0.013,
+                    limit_m: 0.012,
+                    dr_m_per_s: -0.5,
+                },
                 tick: i,
                 safe_at_tick: Some(i),
-                values: [0.013, 0.012, -0.5],
-                count: 7,
             }),
             last_trip: Some(TripEvent {
-                reason: TripReason::OverrunBurst,
+                detail: TripDetail::OverrunBurst {
+                    overruns: 10,
+                    window: 100,
+                },
                 tick: 3,
                 safe_at_tick: None,
-                values: [100.0, f64::NAN, 0.0],
-                count: 10,
             }),
             trips: 2,
             position: 0.0123,
@@ -417,18 +593,10 @@ mod tests {
     #[test]
     fn a_snapshot_round_trips() {
         let board = StatusBoard::new();
-        assert_eq!(board.read().lifecycle, Lifecycle::Unconfigured);
+        assert_eq!(board.read().lifecycle, SupervisorState::Unconfigured);
         let s = sample(11);
         board.publish(&s);
-        let got = board.read();
-        // NaN != NaN: compare the one NaN field by its bits.
-        let nan = |t: &LoopStatus| t.last_trip.unwrap().values[1].to_bits();
-        assert_eq!(nan(&got), nan(&s));
-        let blank = |mut t: LoopStatus| {
-            t.last_trip.as_mut().unwrap().values[1] = 0.0;
-            t
-        };
-        assert_eq!(blank(got), blank(s));
+        assert_eq!(board.read(), s);
         for result in [
             AckResult::Done,
             AckResult::Unchanged,
@@ -439,6 +607,110 @@ mod tests {
             AckResult::Refused(Refused::Busy),
         ] {
             assert_eq!(ack_from(ack_code(result)), result);
+        }
+        for reason in TripReason::ALL {
+            assert_eq!(reason_from_code(reason_code(reason)), reason);
+            let result = AckResult::Refused(Refused::ConditionActive(reason));
+            assert_eq!(ack_from(ack_code(result)), result);
+        }
+    }
+
+    /// One detail of every reason, every sub-kind, every HAL call; NaN and extreme values.
+    fn every_detail() -> Vec<TripDetail> {
+        let mut all = vec![
+            TripDetail::EStop,
+            TripDetail::EStopInput,
+            TripDetail::LoopPanic,
+            TripDetail::FollowingError {
+                error_m: 0.0131,
+                limit_m: 0.012,
+                dr_m_per_s: -0.25,
+            },
+            TripDetail::SensorStale {
+                cause: StaleCause::NoSample { periods: 100 },
+            },
+            TripDetail::SensorStale {
+                cause: StaleCause::Frozen {
+                    periods: u32::MAX,
+                    position_m: 0.0012345,
+                    command_v: 2.5,
+                },
+            },
+            TripDetail::SensorNotFinite {
+                position_m: f64::NAN,
+            },
+            TripDetail::SensorNotFinite {
+                position_m: f64::NEG_INFINITY,
+            },
+            TripDetail::DeviceFault { code: 0xdead_beef },
+            TripDetail::PositionJump {
+                jump_m: 0.01,
+                limit_m: 4.1e-4,
+                periods: u64::MAX,
+            },
+            TripDetail::CommandSaturation {
+                requested_v: -25.0,
+                periods: 501,
+            },
+            TripDetail::SlewRate {
+                command_v: 1.5,
+                periods: 4,
+            },
+            TripDetail::OverrunBurst {
+                overruns: 64,
+                window: 1_000_000,
+            },
+            TripDetail::CommandNotFinite {
+                controller: 255,
+                value: f64::INFINITY,
+            },
+        ];
+        for which in [SoftLimitSource::Position, SoftLimitSource::Reference] {
+            all.push(TripDetail::SoftLimit {
+                which,
+                value_m: 0.0551,
+                min_m: -0.055,
+                max_m: 0.055,
+            });
+        }
+        for during in HAL_CALLS {
+            for kind in KINDS {
+                all.push(TripDetail::Backend { during, kind });
+            }
+        }
+        all
+    }
+
+    #[test]
+    fn every_trip_detail_round_trips() {
+        let details = every_detail();
+        for reason in TripReason::ALL {
+            assert!(
+                details.iter().any(|d| d.reason() == reason),
+                "no detail of {reason:?} in the round trip"
+            );
+        }
+        for (i, detail) in details.into_iter().enumerate() {
+            for safe_at_tick in [None, Some(i as u64 + 1)] {
+                let trip = Some(TripEvent {
+                    detail,
+                    tick: i as u64,
+                    safe_at_tick,
+                });
+                let mut e = Enc {
+                    w: [0; WORDS],
+                    i: 0,
+                };
+                e.trip(trip);
+                e.trip(None);
+                assert_eq!(e.i, 2 * TRIP_WORDS);
+                let mut d = Dec { w: &e.w, i: 0 };
+                let back = d.trip();
+                assert_eq!(d.trip(), None);
+                assert_eq!(d.i, 2 * TRIP_WORDS);
+                // Debug, not ==: NaN is not equal to itself.
+                assert_eq!(format!("{back:?}"), format!("{trip:?}"));
+            }
         }
     }
 

@@ -7,16 +7,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use eha_config::OverrunPolicy;
 use eha_control::controller::ControlInput;
 use eha_control::reference::Reference;
-use eha_hal::{Error as _, Rig};
+use eha_hal::{Error as _, HalCall, Rig};
+use eha_supervisor::{Accepted, Refused, Supervisor, SupervisorState};
 
 use super::board::{Ack, AckResult, LoopStatus};
 use super::mailbox::{ReferenceSlot, Request};
 use super::safety::SafetyAck;
 use super::switching::SwitchRequest;
-use super::{HalCall, LoopFault, LoopParts, LoopSettings, LoopStats};
+use super::{LoopFault, LoopParts, LoopSettings, LoopStats};
 use crate::rt;
-use crate::service::api::Lifecycle;
-use crate::supervisor::{Accepted, Refused, Supervisor};
 use crate::telemetry::TickRecord;
 
 /// Requests taken per period at most, so that a flood cannot stretch a period.
@@ -130,7 +129,7 @@ pub(super) fn run_periods<R: Rig>(
                     fresh = false;
                 }
                 st.last_seq = sample.seq;
-                st.supervisor.on_sample(k, sample.seq, sample.position);
+                st.supervisor.on_sample(k, &sample);
                 (sample.position, sample.seq)
             }
             Err(e) => {
@@ -281,7 +280,7 @@ pub(super) fn run_periods<R: Rig>(
         let overran = !s.lockstep && account_overrun(t0, &mut st.k, s, &mut st.stats);
         st.supervisor.on_period_end(k, overran);
         publish(parts, st, k, t, y, reference.r, u_written);
-        if s.stop_on_trip && st.supervisor.state() == Lifecycle::Fault {
+        if s.stop_on_trip && st.supervisor.state() == SupervisorState::Fault {
             let fault = LoopFault::Tripped { at_tick: k };
             // No formatting here: the run's report words the trip.
             st.first_error = Some((fault, String::new()));

@@ -11,7 +11,7 @@ use crate::service::api::*;
 
 #[derive(Debug)]
 struct State {
-    lifecycle: Lifecycle,
+    lifecycle: SupervisorState,
     estop: bool,
     controller: String,
     reference: String,
@@ -37,7 +37,7 @@ impl Fake {
     pub fn new() -> Arc<Fake> {
         let fake = Arc::new(Fake {
             state: Mutex::new(State {
-                lifecycle: Lifecycle::Inactive,
+                lifecycle: SupervisorState::Inactive,
                 estop: false,
                 controller: "hinf_pi_ff".into(),
                 reference: "D.4 x0.2".into(),
@@ -86,7 +86,7 @@ impl Drop for Fake {
     }
 }
 
-fn state_name(l: Lifecycle) -> String {
+fn state_name(l: SupervisorState) -> String {
     format!("{l:?}").to_lowercase()
 }
 
@@ -144,8 +144,8 @@ impl ServiceApi for Fake {
     fn arm(&self) -> Result<(), Refusal> {
         let mut s = self.log("arm");
         match s.lifecycle {
-            Lifecycle::Inactive if !s.estop => {
-                s.lifecycle = Lifecycle::Armed;
+            SupervisorState::Inactive if !s.estop => {
+                s.lifecycle = SupervisorState::Armed;
                 Ok(())
             }
             l => Err(Refusal::WrongState {
@@ -157,8 +157,8 @@ impl ServiceApi for Fake {
 
     fn disarm(&self) -> Result<(), Refusal> {
         let mut s = self.log("disarm");
-        if s.lifecycle == Lifecycle::Armed {
-            s.lifecycle = Lifecycle::Inactive;
+        if s.lifecycle == SupervisorState::Armed {
+            s.lifecycle = SupervisorState::Inactive;
         }
         Ok(())
     }
@@ -166,14 +166,14 @@ impl ServiceApi for Fake {
     fn estop(&self) -> Result<(), Refusal> {
         let mut s = self.log("estop");
         s.estop = true;
-        s.lifecycle = Lifecycle::Fault;
+        s.lifecycle = SupervisorState::Fault;
         Ok(())
     }
 
     fn reset(&self) -> Result<(), Refusal> {
         let mut s = self.log("reset");
         s.estop = false;
-        s.lifecycle = Lifecycle::Inactive;
+        s.lifecycle = SupervisorState::Inactive;
         Ok(())
     }
 

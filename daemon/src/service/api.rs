@@ -10,44 +10,15 @@
 use std::path::{Path, PathBuf};
 
 use eha_config::ReferenceConfig;
+use eha_supervisor::{Limits, TripEvent};
 use serde::{Deserialize, Serialize};
 
 /// Version of the control protocol (the JSON of these types).
 pub const PROTOCOL_VERSION: u32 = 1;
 
-/// The lifecycle of the rig (ros2_control-style): only `Armed` applies the controller's output.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Lifecycle {
-    /// Configuration loaded, I/O not open yet.
-    Unconfigured,
-    /// I/O open, rig held at zero pump speed.
-    Inactive,
-    /// Controller output applied.
-    Armed,
-    /// A trip happened: zero pump speed until `reset`.
-    Fault,
-}
-
-/// Why the supervisor took the rig to the safe state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-#[non_exhaustive]
-pub enum TripReason {
-    EStop,
-    FollowingError,
-    SoftLimit,
-    SensorStale,
-    SensorNotFinite,
-    PositionJump,
-    CommandSaturation,
-    SlewRate,
-    BackendError,
-    OverrunBurst,
-    LoopPanic,
-    /// The controller returned NaN or infinity (a defect; its state is not to be trusted).
-    CommandNotFinite,
-}
+/// The rig's state (`lifecycle` in the JSON) and the reasons of trips are the supervisor's
+/// own types, with their JSON names.
+pub use eha_supervisor::{SupervisorState, TripReason};
 
 /// A trip as recorded by the supervisor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +30,20 @@ pub struct Trip {
     pub safe_at_tick: u64,
     /// Measured values that caused it, human readable (e.g. "following error 3.2 mm > limit 2.0 mm").
     pub detail: String,
+}
+
+impl Trip {
+    /// The protocol's view of a trip the loop recorded, in the words of `limits`;
+    /// `controllers` names the bank ids. A trip not yet made safe reports the next tick,
+    /// where the loop writes 0 V (it cannot write anything else once in fault).
+    pub fn from_event(event: &TripEvent, limits: &Limits, controllers: &[&str]) -> Trip {
+        Trip {
+            reason: event.reason(),
+            tick: event.tick,
+            safe_at_tick: event.safe_at_tick.unwrap_or(event.tick + 1),
+            detail: event.describe(limits, controllers).to_string(),
+        }
+    }
 }
 
 /// One controller of the bank.
@@ -115,7 +100,7 @@ pub struct RecordingSummary {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Status {
     pub protocol: u32,
-    pub lifecycle: Lifecycle,
+    pub lifecycle: SupervisorState,
     pub estop_latched: bool,
     /// The trip that put the rig in `Fault` (the last one, kept after `reset` as `last_trip`).
     pub trip: Option<Trip>,

@@ -12,10 +12,11 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 use eha_config::{Config, ControllerKind, GainsFile, ReferenceConfig};
+use eha_supervisor::{Limits, Refused};
 
 use super::api::{
-    ControllerInfo, Lifecycle, PROTOCOL_VERSION, RecordingSummary, Refusal, Scheduling, ServiceApi,
-    Stats, Status,
+    ControllerInfo, PROTOCOL_VERSION, RecordingSummary, Refusal, Scheduling, ServiceApi, Stats,
+    Status, SupervisorState, Trip,
 };
 use super::files::{self, FilePolicy};
 use super::recorder::{LATENESS_BOUNDS_US, RecorderMsg, RecorderView};
@@ -24,7 +25,6 @@ use crate::control_loop::{
     AckResult, Command, CommandHandle, LoopStatus, Request, SafetyLane, SendError, StatusBoard,
     SwitchError, SwitchHandle,
 };
-use crate::supervisor::{Limits, Refused, reason_name};
 
 /// What only one request at a time touches (held while it waits for the loop's answer).
 pub(crate) struct Exclusive {
@@ -85,15 +85,15 @@ impl std::fmt::Debug for ServiceHandle {
 /// The loop has published its last word (before its first period the board is blank:
 /// `Unconfigured`, not running).
 fn loop_ended(s: &LoopStatus) -> bool {
-    !s.running && s.lifecycle != Lifecycle::Unconfigured
+    !s.running && s.lifecycle != SupervisorState::Unconfigured
 }
 
-fn lifecycle_name(l: Lifecycle) -> &'static str {
+fn lifecycle_name(l: SupervisorState) -> &'static str {
     match l {
-        Lifecycle::Unconfigured => "unconfigured",
-        Lifecycle::Inactive => "inactive",
-        Lifecycle::Armed => "armed",
-        Lifecycle::Fault => "fault",
+        SupervisorState::Unconfigured => "unconfigured",
+        SupervisorState::Inactive => "inactive",
+        SupervisorState::Armed => "armed",
+        SupervisorState::Fault => "fault",
     }
 }
 
@@ -151,12 +151,12 @@ impl ServiceHandle {
         let reason = match r {
             Refused::InFault(reason) => format!(
                 "the rig is in fault after a trip ({}): `reset` first",
-                reason_name(reason)
+                reason.name()
             ),
             Refused::EStopLatched => "the e-stop is latched: `reset` first".to_string(),
             Refused::ConditionActive(reason) => format!(
                 "the trip condition persists ({}): clear its cause first",
-                reason_name(reason)
+                reason.name()
             ),
             Refused::NotArmed => "this moves the rig: `arm` first".to_string(),
             Refused::NotConfigured => "the rig's I/O is not open".to_string(),
@@ -349,8 +349,10 @@ impl ServiceApi for ServiceHandle {
             protocol: PROTOCOL_VERSION,
             lifecycle: s.lifecycle,
             estop_latched: s.estop_latched,
-            trip: s.trip.map(|t| t.to_trip(&self.limits, names)),
-            last_trip: s.last_trip.map(|t| t.to_trip(&self.limits, names)),
+            trip: s.trip.map(|t| Trip::from_event(&t, &self.limits, names)),
+            last_trip: s
+                .last_trip
+                .map(|t| Trip::from_event(&t, &self.limits, names)),
             tick: s.tick,
             t: s.t,
             heartbeat: self.heartbeat.load(Ordering::Acquire),

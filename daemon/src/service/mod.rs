@@ -26,10 +26,11 @@ use std::time::{Duration, Instant};
 
 use eha_config::{Config, GainsFile, SimMode};
 use eha_hal::Rig;
+use eha_supervisor::{Supervisor, TripEvent};
 
 pub use api::{
-    ControllerInfo, Lifecycle, RecordingStatus, RecordingSummary, Refusal, Scheduling, ServiceApi,
-    Stats, Status, Trip, TripReason,
+    ControllerInfo, RecordingStatus, RecordingSummary, Refusal, Scheduling, ServiceApi, Stats,
+    Status, SupervisorState, Trip, TripReason,
 };
 pub use handle::ServiceHandle;
 pub use recorder::{COMPUTE_WINDOW, LATENESS_BOUNDS_US, RecorderReport};
@@ -40,7 +41,6 @@ use crate::recording::RecordingMeta;
 use crate::rt::{self, RtReport};
 use crate::run::{self, RunError};
 use crate::sim_process::SimProcess;
-use crate::supervisor::{Supervisor, TripEvent};
 use handle::{Exclusive, Info};
 use recorder::{Recorder, RecorderView};
 
@@ -99,7 +99,7 @@ pub enum ServeError {
 pub struct ServiceReport {
     pub stats: LoopStats,
     /// The supervisor's last state, and its trips.
-    pub lifecycle: Lifecycle,
+    pub lifecycle: SupervisorState,
     pub trips: u64,
     pub trip: Option<Trip>,
     pub last_trip: Option<Trip>,
@@ -455,7 +455,7 @@ impl Service {
         let rec = self.recorder.join().map_err(|_| ServeError::Recorder)?;
         let names = &self.handle.controller_names;
         let limits = &self.handle.limits;
-        let to_trip = |t: Option<TripEvent>| t.map(|t| t.to_trip(limits, names));
+        let to_trip = |t: Option<TripEvent>| t.map(|t| Trip::from_event(&t, limits, names));
         let report = ServiceReport {
             stats: end.stats,
             lifecycle: end.supervisor.state(),

@@ -62,7 +62,7 @@ fn operator_requests_move_through_the_lifecycle() {
     let service = Service::start_on(rig(&config_rec), config_rec, Vec::new()).unwrap();
     let api = service.api();
     let s = periods(&api, 5);
-    assert_eq!(s.lifecycle, Lifecycle::Inactive);
+    assert_eq!(s.lifecycle, SupervisorState::Inactive);
     assert_eq!(s.controller, "hinf_pi_ff");
     assert!(
         s.reference_kind.starts_with("held at"),
@@ -83,7 +83,7 @@ fn operator_requests_move_through_the_lifecycle() {
     };
     wrong_state(api.set_reference(step.clone()), "arm");
     api.arm().unwrap();
-    assert_eq!(api.status().lifecycle, Lifecycle::Armed);
+    assert_eq!(api.status().lifecycle, SupervisorState::Armed);
     api.set_reference(step).unwrap();
     assert!(api.status().reference_kind.starts_with("quasi-step"));
     // A bad reference names its field.
@@ -128,7 +128,7 @@ fn operator_requests_move_through_the_lifecycle() {
     // E-stop: fault at once, arm refused until reset.
     api.estop().unwrap();
     let s = api.status();
-    assert_eq!(s.lifecycle, Lifecycle::Fault);
+    assert_eq!(s.lifecycle, SupervisorState::Fault);
     assert!(s.estop_latched);
     let trip = s.trip.unwrap();
     assert_eq!(trip.reason, TripReason::EStop);
@@ -137,7 +137,7 @@ fn operator_requests_move_through_the_lifecycle() {
     wrong_state(api.arm(), "reset");
     api.reset().unwrap();
     let s = api.status();
-    assert_eq!(s.lifecycle, Lifecycle::Inactive);
+    assert_eq!(s.lifecycle, SupervisorState::Inactive);
     assert!(!s.estop_latched && s.trip.is_none());
     assert_eq!(s.last_trip.unwrap().reason, TripReason::EStop);
     api.arm().unwrap();
@@ -228,7 +228,7 @@ fn a_panic_in_the_loop_ends_in_the_safe_state_and_fault() {
         std::thread::sleep(Duration::from_millis(1));
     }
     let s = api.status();
-    assert_eq!(s.lifecycle, Lifecycle::Fault);
+    assert_eq!(s.lifecycle, SupervisorState::Fault);
     let trip = s.trip.unwrap();
     assert_eq!(trip.reason, TripReason::LoopPanic);
     assert_eq!(trip.safe_at_tick, trip.tick);

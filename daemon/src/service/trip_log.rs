@@ -1,6 +1,7 @@
 //! The trip log: a non-real-time thread that watches the loop's status board and logs every
-//! trip when it happens (journald fields REASON, TICK, SAFE_AT_TICK, VALUE0..2, COUNT,
-//! DETAIL), and keeps the last [`HISTORY`] trips for `ehactl status` and `ehactl trips`.
+//! trip when it happens (journald fields REASON, TICK, SAFE_AT_TICK, DATA (the typed detail,
+//! e.g. `FollowingError { error_m: 0.0131, limit_m: 0.012, dr_m_per_s: 0.0 }`), DETAIL), and
+//! keeps the last [`HISTORY`] trips for `ehactl status` and `ehactl trips`.
 //!
 //! The loop never logs: it records the trip on the board (lock-free, no allocation) as it
 //! always did; this thread reads the board every [`POLL`]. The board holds the current trip
@@ -13,9 +14,10 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use eha_supervisor::{Limits, TripEvent};
+
 use super::api::Trip;
 use crate::control_loop::StatusBoard;
-use crate::supervisor::{Limits, TripEvent, reason_name};
 
 /// The reason as the protocol spells it (`following_error`, ...), for the REASON field.
 fn wire_name(t: &Trip) -> String {
@@ -91,12 +93,12 @@ impl TripLog {
             }
         } else if let (Some(ev), Some(last)) = (newest, self.last)
             && ev.tick == last.tick
-            && ev.reason == last.reason
+            && ev.reason() == last.reason()
             && ev.safe_at_tick != last.safe_at_tick
         {
             // The same trip, now with the tick its 0 V went out.
             self.last = Some(ev);
-            let trip = ev.to_trip(&self.limits, &self.names);
+            let trip = Trip::from_event(&ev, &self.limits, &self.names);
             if let Ok(mut h) = self.history.lock()
                 && let Some(back) = h.back_mut()
             {
@@ -107,19 +109,16 @@ impl TripLog {
 
     fn record(&mut self, ev: TripEvent) {
         self.last = Some(ev);
-        let trip = ev.to_trip(&self.limits, &self.names);
+        let trip = Trip::from_event(&ev, &self.limits, &self.names);
         tracing::error!(
             reason = %wire_name(&trip),
             tick = trip.tick,
             safe_at_tick = trip.safe_at_tick,
-            value0 = ev.values[0],
-            value1 = ev.values[1],
-            value2 = ev.values[2],
-            count = ev.count,
+            data = ?ev.detail,
             detail = %trip.detail,
             "trip at tick {}: {} ({})",
             trip.tick,
-            reason_name(trip.reason),
+            trip.reason.name(),
             trip.detail
         );
         if let Ok(mut h) = self.history.lock() {

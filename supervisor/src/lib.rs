@@ -1,96 +1,55 @@
-//! The safety supervisor: the rig's lifecycle and the checks of every period, in the loop
-//! thread between the HAL read and the HAL write (ARCHITECTURE.md, "One control period").
+//! The safety supervisor of the eha rig: the rig's state and the checks of every period, in
+//! the loop thread between the HAL read and the HAL write.
 //!
-//! Lifecycle (ros2_control style, [`Lifecycle`]): `Inactive` holds the rig at zero pump
+//! States ([`SupervisorState`], ros2_control style): `Inactive` holds the rig at zero pump
 //! speed, only `Armed` applies the controller's output, any trip goes to `Fault` (zero pump
 //! speed) until an explicit `reset`, and only an explicit `arm` from a fault-free `Inactive`
 //! moves the rig again.
 //!
 //! Each check trips at the tick it sees its condition. Conditions found before the period's
-//! write (sensor, backend read, limits on the command, e-stop) make that very write 0 V; a
-//! condition found after it (an overrun burst, a failed write) makes the next one 0 V. The
-//! trip is recorded as plain `Copy` data ([`TripEvent`]); its text is formatted outside the
-//! loop. Nothing here allocates, locks or blocks: the state is `Copy`.
+//! write (sensor, device fault, backend read, e-stop request or input, limits on the command)
+//! make that very write 0 V; a condition found after it (an overrun burst, a failed write)
+//! makes the next one 0 V. The trip is recorded as plain `Copy` data ([`TripEvent`] with a
+//! typed [`TripDetail`]); its text is formatted outside the loop. Nothing here allocates,
+//! locks, blocks or does I/O: the state is `Copy`, and the crate knows neither the loop nor
+//! the control protocol (the protocol uses [`TripReason`] and [`SupervisorState`]).
 //!
-//! Which checks run when: the sensor and backend checks, the position's soft limits and the
-//! e-stop in every state (a broken sensor is a fault even at rest); the following error, the
-//! reference's soft limits, the command limits and the overrun burst only while armed.
+//! Which checks run when: the sensor checks (invalid sample, device fault, jump, stale,
+//! frozen), the backend checks, the position's soft limits and both e-stops in every state
+//! (a broken sensor is a fault even at rest); the following error, the reference's soft
+//! limits, the command limits and the overrun burst only while armed.
+//!
+//! Staleness is counted from the samples' sequence numbers (the same `seq` as last period:
+//! no new sample), not from [`SampleStatus::stale`](eha_hal::SampleStatus::stale); a backend
+//! sets that flag exactly when the sequence number did not advance, so the two agree.
 
+#![warn(missing_docs)]
+
+mod limits;
 mod trip;
 
-#[cfg(test)]
-mod tests;
+use eha_hal::{ErrorKind, HalCall, Sample};
+use serde::{Deserialize, Serialize};
 
-use eha_config::Config;
-use eha_hal::ErrorKind;
+pub use limits::{Limits, MAX_OVERRUN_BURST, SupervisorConfig};
+pub use trip::{SoftLimitSource, StaleCause, TripDetail, TripEvent, TripReason};
 
-use crate::control_loop::HalCall;
-pub use crate::service::api::{Lifecycle, TripReason};
-pub use trip::{
-    REASONS, TripEvent, hal_code, hal_from_code, reason_code, reason_from_code, reason_name,
-};
-use trip::{SOFT_POSITION, SOFT_REFERENCE, STALE_FROZEN, STALE_NO_SAMPLE};
-
-/// The supervisor's limits in loop units (periods, metres per period), derived once from
-/// `[supervisor]`, the actuator and the plant.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    pub soft_min: f64,
-    pub soft_max: f64,
-    pub min_ferror: f64,
-    pub ferror_per_speed: f64,
-    pub stale_periods: u32,
-    pub frozen_periods: u32,
-    pub frozen_min_volts: f64,
-    pub jump_speed_factor: f64,
-    /// The pump's top speed Dp Kv u_max / Ap [m/s] (PLANT.md 1.1).
-    pub max_speed: f64,
-    /// Largest position step per plant period before it is a jump [m].
-    pub max_step_per_period: f64,
-    pub max_volts: f64,
-    /// Trip after more than this many saturated periods in a row.
-    pub saturation_periods: u64,
-    pub slew_per_period: f64,
-    /// Trip after more than this many slew-limited periods in a row; `None`: never.
-    pub slew_trip_periods: Option<u64>,
-    pub overrun_burst: u32,
-    pub overrun_window: u64,
+/// The supervisor's state: only `Armed` applies the controller's output. The JSON names
+/// (snake case) are the control protocol's `lifecycle`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SupervisorState {
+    /// Configuration loaded, I/O not open yet.
+    Unconfigured,
+    /// I/O open, rig held at zero pump speed.
+    Inactive,
+    /// Controller output applied.
+    Armed,
+    /// A trip happened: zero pump speed until `reset`.
+    Fault,
 }
 
-impl Limits {
-    pub fn from_config(config: &Config) -> Limits {
-        let s = &config.supervisor;
-        let ts = config.period();
-        let max_speed = config.eha_params().max_speed();
-        let periods = |t: f64| (t / ts).round().max(1.0) as u64;
-        Limits {
-            soft_min: s.soft_min,
-            soft_max: s.soft_max,
-            min_ferror: s.min_ferror,
-            ferror_per_speed: s.ferror_per_speed,
-            stale_periods: s.stale_periods,
-            frozen_periods: s.frozen_periods,
-            frozen_min_volts: s.frozen_min_volts,
-            jump_speed_factor: s.jump_speed_factor,
-            max_speed,
-            max_step_per_period: s.jump_speed_factor * max_speed * ts,
-            max_volts: config.actuator.max_volts,
-            saturation_periods: periods(s.saturation_trip_s),
-            slew_per_period: s.slew_v_per_period,
-            slew_trip_periods: s.slew_trip_s.map(periods),
-            overrun_burst: s.overrun_burst.clamp(1, MAX_BURST as u32),
-            overrun_window: u64::from(s.overrun_window),
-        }
-    }
-
-    /// |r - y| allowed at reference speed `dr`.
-    #[inline]
-    pub fn ferror_limit(&self, dr: f64) -> f64 {
-        self.min_ferror + self.ferror_per_speed * dr.abs()
-    }
-}
-
-const MAX_BURST: usize = eha_config::MAX_OVERRUN_BURST as usize;
+const MAX_BURST: usize = MAX_OVERRUN_BURST as usize;
 
 /// Why a request was refused, as the loop says it (the service turns it into words).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,24 +77,27 @@ pub enum Accepted {
     Changed,
 }
 
-/// The supervisor state; `Copy`, so the loop can hand snapshots out.
+/// The supervisor; `Copy`, so the loop can hand snapshots out.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Supervisor {
     limits: Limits,
-    state: Lifecycle,
+    state: SupervisorState,
+    /// The e-stop latch (set by the request and by the input; cleared by `reset`).
     estop: bool,
     trip: Option<TripEvent>,
     last_trip: Option<TripEvent>,
     trips: u64,
     // Sensor history.
     last_seq: Option<u64>,
-    /// Sequence number and reading of the last finite sample.
+    /// Sequence number and reading of the last valid sample.
     last_valid: Option<(u64, f64)>,
     stale_run: u32,
     frozen_run: u32,
     // Conditions as of this period (what `reset` checks).
-    backend_failing: Option<u64>,
+    backend_failing: Option<HalCall>,
     sample_not_finite: bool,
+    device_fault: Option<u32>,
+    estop_input: bool,
     outside_soft: bool,
     // Command history.
     u_written: f64,
@@ -152,7 +114,7 @@ impl Supervisor {
     pub fn new(limits: Limits) -> Supervisor {
         Supervisor {
             limits,
-            state: Lifecycle::Inactive,
+            state: SupervisorState::Inactive,
             estop: false,
             trip: None,
             last_trip: None,
@@ -163,6 +125,8 @@ impl Supervisor {
             frozen_run: 0,
             backend_failing: None,
             sample_not_finite: false,
+            device_fault: None,
+            estop_input: false,
             outside_soft: false,
             u_written: 0.0,
             saturated_run: 0,
@@ -173,20 +137,35 @@ impl Supervisor {
         }
     }
 
+    /// The limits it checks.
     pub fn limits(&self) -> &Limits {
         &self.limits
     }
 
-    pub fn state(&self) -> Lifecycle {
+    /// The current state.
+    pub fn state(&self) -> SupervisorState {
         self.state
     }
 
     /// Only `Armed` applies the controller's output.
     #[inline]
     pub fn applies_command(&self) -> bool {
-        self.state == Lifecycle::Armed
+        self.state == SupervisorState::Armed
     }
 
+    /// Whether the amplifier's enable output should be on: true only while commands are
+    /// applied (armed, no trip).
+    ///
+    /// The loop's contract: whenever this goes false, it writes 0 V first and then drops the
+    /// enable output, in that order, in the same period (so a trip found before the write is
+    /// disabled in its own period, one found after it in the next); it raises the output again
+    /// only once this is true again (after `arm`).
+    #[inline]
+    pub fn wants_enable(&self) -> bool {
+        self.state == SupervisorState::Armed
+    }
+
+    /// Whether the e-stop is latched (by the request or the input) until `reset`.
     pub fn estop_latched(&self) -> bool {
         self.estop
     }
@@ -208,34 +187,34 @@ impl Supervisor {
 
     /// Goes to `Fault` unless already there (the first trip is the one kept). The trip is made
     /// safe by the next 0 V write: this period's if it comes before the write, else the next.
-    fn raise(&mut self, k: u64, reason: TripReason, values: [f64; 3], count: u64) {
-        if self.state == Lifecycle::Fault {
+    fn raise(&mut self, k: u64, detail: TripDetail) {
+        if self.state == SupervisorState::Fault {
             return;
         }
-        self.state = Lifecycle::Fault;
+        self.state = SupervisorState::Fault;
         self.trips += 1;
         self.trip = Some(TripEvent {
-            reason,
+            detail,
             tick: k,
             // Made good by `on_written` (this period's write, or the next one's).
             safe_at_tick: None,
-            values,
-            count,
         });
     }
 
     // ---- the period, in order ----
 
-    /// This period's sample: NaN, jump, stale, frozen and soft-limit checks.
+    /// This period's sample: device fault, invalid, jump, stale, frozen and soft-limit
+    /// checks. A sample with `status.valid == false` (or a non-finite position) is invalid
+    /// (`SensorNotFinite`); one with `status.device_fault` trips `DeviceFault`, and the fault
+    /// is a condition until a sample comes without it. Staleness counts periods with the same
+    /// `seq` (see the crate's documentation).
     #[inline]
-    pub fn on_sample(&mut self, k: u64, seq: u64, position: f64) {
+    pub fn on_sample(&mut self, k: u64, sample: &Sample) {
         self.now = k;
-        if self
-            .backend_failing
-            .is_some_and(|c| hal_from_code(c).0 == HalCall::Read)
-        {
+        if self.backend_failing == Some(HalCall::Read) {
             self.backend_failing = None;
         }
+        let (seq, position) = (sample.seq, sample.position);
         let new_sample = self.last_seq != Some(seq);
         self.last_seq = Some(seq);
         if new_sample {
@@ -244,22 +223,40 @@ impl Supervisor {
             self.stale_run = self.stale_run.saturating_add(1);
         }
 
-        self.sample_not_finite = !position.is_finite();
+        self.device_fault = sample.status.device_fault;
+        if let Some(code) = self.device_fault {
+            self.raise(k, TripDetail::DeviceFault { code });
+        }
+
+        self.sample_not_finite = !sample.status.valid || !position.is_finite();
         if self.sample_not_finite {
             self.frozen_run = 0;
-            self.raise(k, TripReason::SensorNotFinite, [position, 0.0, 0.0], 0);
+            self.raise(
+                k,
+                TripDetail::SensorNotFinite {
+                    position_m: position,
+                },
+            );
             return;
         }
 
+        let c = self.limits.config;
         if new_sample && let Some((seq0, pos0)) = self.last_valid {
             let periods = seq.saturating_sub(seq0).max(1);
             let step = (position - pos0).abs();
             let limit = self.limits.max_step_per_period * periods as f64;
             if step > limit {
-                self.raise(k, TripReason::PositionJump, [step, limit, 0.0], periods);
+                self.raise(
+                    k,
+                    TripDetail::PositionJump {
+                        jump_m: step,
+                        limit_m: limit,
+                        periods,
+                    },
+                );
             }
             // A new reading equal to the last while the pump was driven: a frozen counter.
-            if position == pos0 && self.u_written.abs() >= self.limits.frozen_min_volts {
+            if position == pos0 && self.u_written.abs() >= c.frozen_min_volts {
                 self.frozen_run += 1;
             } else {
                 self.frozen_run = 0;
@@ -269,31 +266,31 @@ impl Supervisor {
             self.last_valid = Some((seq, position));
         }
 
-        if self.stale_run >= self.limits.stale_periods {
-            self.raise(
-                k,
-                TripReason::SensorStale,
-                [STALE_NO_SAMPLE, position, 0.0],
-                u64::from(self.stale_run),
-            );
+        if self.stale_run >= c.stale_periods {
+            let cause = StaleCause::NoSample {
+                periods: self.stale_run,
+            };
+            self.raise(k, TripDetail::SensorStale { cause });
         }
-        if self.frozen_run >= self.limits.frozen_periods {
-            self.raise(
-                k,
-                TripReason::SensorStale,
-                [STALE_FROZEN, position, self.u_written.abs()],
-                u64::from(self.frozen_run),
-            );
+        if self.frozen_run >= c.frozen_periods {
+            let cause = StaleCause::Frozen {
+                periods: self.frozen_run,
+                position_m: position,
+                command_v: self.u_written.abs(),
+            };
+            self.raise(k, TripDetail::SensorStale { cause });
         }
 
-        self.outside_soft = !(self.limits.soft_min..=self.limits.soft_max).contains(&position);
+        self.outside_soft = !(c.soft_min..=c.soft_max).contains(&position);
         if self.outside_soft {
-            let l = self.limits;
             self.raise(
                 k,
-                TripReason::SoftLimit,
-                [position, l.soft_min, l.soft_max],
-                SOFT_POSITION,
+                TripDetail::SoftLimit {
+                    which: SoftLimitSource::Position,
+                    value_m: position,
+                    min_m: c.soft_min,
+                    max_m: c.soft_max,
+                },
             );
         }
     }
@@ -302,26 +299,43 @@ impl Supervisor {
     #[inline]
     pub fn on_read_error(&mut self, k: u64, kind: ErrorKind) {
         self.now = k;
-        let code = hal_code(HalCall::Read, kind);
-        self.backend_failing = Some(code);
+        self.backend_failing = Some(HalCall::Read);
         self.frozen_run = 0;
-        self.raise(k, TripReason::BackendError, [0.0; 3], code);
+        self.raise(
+            k,
+            TripDetail::Backend {
+                during: HalCall::Read,
+                kind,
+            },
+        );
+    }
+
+    /// The rig's hardware e-stop input as read this period. Asserted, it latches the e-stop
+    /// and trips `EStopInput` in every state (unless already in fault: the first trip is
+    /// kept); `reset` is refused while it stays asserted.
+    #[inline]
+    pub fn on_estop_input(&mut self, k: u64, asserted: bool) {
+        self.estop_input = asserted;
+        if asserted {
+            self.estop = true;
+            self.raise(k, TripDetail::EStopInput);
+        }
     }
 
     /// `arm`: `Inactive` -> `Armed`. The caller initialises the controller bumplessly from 0 V.
     #[inline]
     pub fn arm(&mut self, _k: u64) -> Result<Accepted, Refused> {
         match self.state {
-            Lifecycle::Armed => return Ok(Accepted::Unchanged),
-            Lifecycle::Unconfigured => return Err(Refused::NotConfigured),
-            Lifecycle::Fault => {
+            SupervisorState::Armed => return Ok(Accepted::Unchanged),
+            SupervisorState::Unconfigured => return Err(Refused::NotConfigured),
+            SupervisorState::Fault => {
                 return Err(match self.trip {
-                    Some(t) => Refused::InFault(t.reason),
+                    Some(t) => Refused::InFault(t.reason()),
                     None if self.estop => Refused::EStopLatched,
                     None => Refused::InFault(TripReason::LoopPanic),
                 });
             }
-            Lifecycle::Inactive => {}
+            SupervisorState::Inactive => {}
         }
         if self.estop {
             return Err(Refused::EStopLatched);
@@ -329,7 +343,7 @@ impl Supervisor {
         if let Some(reason) = self.active_condition() {
             return Err(Refused::ConditionActive(reason));
         }
-        self.state = Lifecycle::Armed;
+        self.state = SupervisorState::Armed;
         self.saturated_run = 0;
         self.slew_run = 0;
         self.frozen_run = 0;
@@ -340,20 +354,20 @@ impl Supervisor {
     /// `disarm`: `Armed` -> `Inactive`; in any other state nothing changes.
     #[inline]
     pub fn disarm(&mut self, _k: u64) -> Accepted {
-        if self.state == Lifecycle::Armed {
-            self.state = Lifecycle::Inactive;
+        if self.state == SupervisorState::Armed {
+            self.state = SupervisorState::Inactive;
             Accepted::Changed
         } else {
             Accepted::Unchanged
         }
     }
 
-    /// `estop`: latches, and trips unless already in fault.
+    /// `estop` (the operator's request): latches, and trips unless already in fault.
     #[inline]
     pub fn estop(&mut self, k: u64) -> Accepted {
         let was = self.estop;
         self.estop = true;
-        self.raise(k, TripReason::EStop, [0.0; 3], 0);
+        self.raise(k, TripDetail::EStop);
         if was {
             Accepted::Unchanged
         } else {
@@ -365,15 +379,15 @@ impl Supervisor {
     /// present.
     #[inline]
     pub fn reset(&mut self, _k: u64) -> Result<Accepted, Refused> {
-        if self.state != Lifecycle::Fault && !self.estop {
+        if self.state != SupervisorState::Fault && !self.estop {
             return Ok(Accepted::Unchanged);
         }
         if let Some(reason) = self.active_condition() {
             return Err(Refused::ConditionActive(reason));
         }
         self.estop = false;
-        if self.state == Lifecycle::Fault {
-            self.state = Lifecycle::Inactive;
+        if self.state == SupervisorState::Fault {
+            self.state = SupervisorState::Inactive;
         }
         if let Some(t) = self.trip.take() {
             self.last_trip = Some(t);
@@ -384,14 +398,19 @@ impl Supervisor {
         Ok(Accepted::Changed)
     }
 
-    /// A condition present now (the ones that can persist: a failing backend, an invalid or
-    /// stale sensor, a position outside the soft limits, an overrun burst in the window).
+    /// A condition present now (the ones that can persist: an asserted e-stop input, a
+    /// failing backend, a device fault, an invalid or stale sensor, a position outside the
+    /// soft limits, an overrun burst in the window).
     pub fn active_condition(&self) -> Option<TripReason> {
-        if self.backend_failing.is_some() {
+        if self.estop_input {
+            Some(TripReason::EStopInput)
+        } else if self.backend_failing.is_some() {
             Some(TripReason::BackendError)
+        } else if self.device_fault.is_some() {
+            Some(TripReason::DeviceFault)
         } else if self.sample_not_finite {
             Some(TripReason::SensorNotFinite)
-        } else if self.stale_run >= self.limits.stale_periods {
+        } else if self.stale_run >= self.limits.config.stale_periods {
             Some(TripReason::SensorStale)
         } else if self.outside_soft {
             Some(TripReason::SoftLimit)
@@ -402,23 +421,29 @@ impl Supervisor {
         }
     }
 
-    /// The command for this period from the controller's `u_raw`: 0 V unless armed; the
-    /// following error, the reference's soft limits, a non-finite output, saturation (clamp
-    /// to +/- max_volts) and the slew limit. Returns the volts to write.
+    /// The command for this period from the controller's `u_raw` [V], with reference `r`
+    /// [m], its speed `dr` [m/s], the position `y` [m] and the active controller's bank id:
+    /// 0 V unless armed; the following error, the reference's soft limits, a non-finite
+    /// output, saturation (clamp to +/- max_volts) and the slew limit. Returns the volts to
+    /// write.
     #[inline]
     pub fn command(&mut self, k: u64, u_raw: f64, r: f64, dr: f64, y: f64, controller: u8) -> f64 {
-        if self.state != Lifecycle::Armed {
+        if self.state != SupervisorState::Armed {
             self.saturated_run = 0;
             self.slew_run = 0;
             return 0.0;
         }
         let l = self.limits;
-        if !(l.soft_min..=l.soft_max).contains(&r) {
+        let c = l.config;
+        if !(c.soft_min..=c.soft_max).contains(&r) {
             self.raise(
                 k,
-                TripReason::SoftLimit,
-                [r, l.soft_min, l.soft_max],
-                SOFT_REFERENCE,
+                TripDetail::SoftLimit {
+                    which: SoftLimitSource::Reference,
+                    value_m: r,
+                    min_m: c.soft_min,
+                    max_m: c.soft_max,
+                },
             );
             return 0.0;
         }
@@ -426,16 +451,24 @@ impl Supervisor {
             let error = (r - y).abs();
             let limit = l.ferror_limit(dr);
             if error > limit {
-                self.raise(k, TripReason::FollowingError, [error, limit, dr], 0);
+                self.raise(
+                    k,
+                    TripDetail::FollowingError {
+                        error_m: error,
+                        limit_m: limit,
+                        dr_m_per_s: dr,
+                    },
+                );
                 return 0.0;
             }
         }
         if !u_raw.is_finite() {
             self.raise(
                 k,
-                TripReason::CommandNotFinite,
-                [u_raw, 0.0, 0.0],
-                u64::from(controller),
+                TripDetail::CommandNotFinite {
+                    controller,
+                    value: u_raw,
+                },
             );
             return 0.0;
         }
@@ -445,9 +478,10 @@ impl Supervisor {
             if self.saturated_run > l.saturation_periods {
                 self.raise(
                     k,
-                    TripReason::CommandSaturation,
-                    [u_raw, 0.0, 0.0],
-                    self.saturated_run,
+                    TripDetail::CommandSaturation {
+                        requested_v: u_raw,
+                        periods: self.saturated_run,
+                    },
                 );
                 return 0.0;
             }
@@ -455,9 +489,9 @@ impl Supervisor {
             self.saturated_run = 0;
         }
         let step = clamped - self.u_written;
-        let u = if step.abs() > l.slew_per_period {
+        let u = if step.abs() > c.slew_v_per_period {
             self.slew_run += 1;
-            self.u_written + l.slew_per_period.copysign(step)
+            self.u_written + c.slew_v_per_period.copysign(step)
         } else {
             self.slew_run = 0;
             clamped
@@ -465,7 +499,13 @@ impl Supervisor {
         if let Some(limit) = l.slew_trip_periods
             && self.slew_run > limit
         {
-            self.raise(k, TripReason::SlewRate, [u, 0.0, 0.0], self.slew_run);
+            self.raise(
+                k,
+                TripDetail::SlewRate {
+                    command_v: u,
+                    periods: self.slew_run,
+                },
+            );
             return 0.0;
         }
         u
@@ -474,10 +514,7 @@ impl Supervisor {
     /// The period's write went out: `volts` (0 for the safe command).
     #[inline]
     pub fn on_written(&mut self, k: u64, volts: f64) {
-        if self
-            .backend_failing
-            .is_some_and(|c| hal_from_code(c).0 == HalCall::Write)
-        {
+        if self.backend_failing == Some(HalCall::Write) {
             self.backend_failing = None;
         }
         self.u_written = volts;
@@ -510,11 +547,16 @@ impl Supervisor {
     /// The period's write failed; the loop then tries the safe command.
     #[inline]
     pub fn on_write_error(&mut self, k: u64, kind: ErrorKind) {
-        let code = hal_code(HalCall::Write, kind);
-        self.backend_failing = Some(code);
+        self.backend_failing = Some(HalCall::Write);
         // Found after the write: unless the safe command that follows goes out, the next
         // period's write is the safe one.
-        self.raise(k, TripReason::BackendError, [0.0; 3], code);
+        self.raise(
+            k,
+            TripDetail::Backend {
+                during: HalCall::Write,
+                kind,
+            },
+        );
     }
 
     /// After period `k`'s work: whether it overran into the next period. Counted only while
@@ -523,32 +565,33 @@ impl Supervisor {
     /// before anyone armed it.
     #[inline]
     pub fn on_period_end(&mut self, k: u64, overran: bool) {
-        if !overran || self.state != Lifecycle::Armed {
+        if !overran || self.state != SupervisorState::Armed {
             return;
         }
-        let burst = self.limits.overrun_burst as usize;
+        let burst = self.limits.config.overrun_burst as usize;
         self.overrun_ticks[(self.overruns_seen as usize) % burst] = k;
         self.overruns_seen += 1;
-        if let Some(count) = self.burst_in_window(k) {
-            let window = self.limits.overrun_window as f64;
-            self.raise(k, TripReason::OverrunBurst, [window, 0.0, 0.0], count);
+        if let Some(overruns) = self.burst_in_window(k) {
+            let window = self.limits.config.overrun_window;
+            self.raise(k, TripDetail::OverrunBurst { overruns, window });
         }
     }
 
     /// `overrun_burst` overruns within the `overrun_window` periods up to tick `k`?
-    fn burst_in_window(&self, k: u64) -> Option<u64> {
-        let burst = self.limits.overrun_burst as usize;
+    fn burst_in_window(&self, k: u64) -> Option<u32> {
+        let c = &self.limits.config;
+        let burst = c.overrun_burst as usize;
         if (self.overruns_seen as usize) < burst {
             return None;
         }
         // The oldest of the last `burst` overruns is the slot written next.
         let oldest = self.overrun_ticks[(self.overruns_seen as usize) % burst];
-        (k.saturating_sub(oldest) < self.limits.overrun_window).then_some(burst as u64)
+        (k.saturating_sub(oldest) < u64::from(c.overrun_window)).then_some(c.overrun_burst)
     }
 
     /// The loop body panicked: the caller has written the safe command at tick `k`.
     pub fn on_panic(&mut self, k: u64) {
-        self.raise(k, TripReason::LoopPanic, [0.0; 3], 0);
+        self.raise(k, TripDetail::LoopPanic);
         self.on_written(k, 0.0);
     }
 }
