@@ -15,8 +15,7 @@ use super::mailbox::{ReferenceSlot, Request};
 use super::safety::SafetyAck;
 use super::switching::SwitchRequest;
 use super::{LoopFault, LoopParts, LoopSettings, LoopStats};
-use crate::service::api::Lifecycle;
-use crate::supervisor::{Accepted, Refused, Supervisor};
+use eha_supervisor::{Accepted, Refused, Supervisor, SupervisorState};
 use crate::telemetry::TickRecord;
 
 /// Requests taken per period at most, so that a flood cannot stretch a period.
@@ -182,7 +181,7 @@ fn one_period<R: Rig>(
     record(parts, s, pacer, producer, st, &facts);
     account(pacer, st, k);
     publish(parts, st, k, k as f64 * ts(s), m.y, reference.r, st.u_prev);
-    if s.stop_on_trip && st.supervisor.state() == Lifecycle::Fault {
+    if s.stop_on_trip && st.supervisor.state() == SupervisorState::Fault {
         // No formatting here: the run's report words the trip.
         st.first_error = Some((LoopFault::Tripped { at_tick: k }, String::new()));
         return Err(Halt);
@@ -251,7 +250,7 @@ fn read<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64) -> Re
                 st.stats.stale_samples += 1;
             }
             st.last_seq = sample.seq;
-            st.supervisor.on_sample(k, sample.seq, sample.position);
+            st.supervisor.on_sample(k, &sample);
             Measured {
                 y: sample.position,
                 seq: sample.seq,
@@ -361,8 +360,7 @@ fn control(
 /// output goes up before a driven write and down after a safe one.
 #[inline]
 fn write<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64, u: f64) -> Result<(), Halt> {
-    let drive = st.supervisor.applies_command();
-    if drive && !st.enabled {
+    if st.supervisor.wants_enable() && !st.enabled {
         set_enable(rig, s, st, k, true)?;
     }
     let written = if st.supervisor.applies_command() {
@@ -384,7 +382,7 @@ fn write<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64, u: f
             st.u_prev = 0.0;
         }
     }
-    if !st.supervisor.applies_command() && st.enabled {
+    if !st.supervisor.wants_enable() && st.enabled {
         set_enable(rig, s, st, k, false)?;
     }
     Ok(())
