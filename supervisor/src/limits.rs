@@ -8,8 +8,9 @@ use serde::{Deserialize, Serialize};
 pub const MAX_OVERRUN_BURST: u32 = 64;
 
 /// The safety supervisor's limits as configured (`[supervisor]`). Every key may be omitted
-/// (the default is the shipped value, see the configuration crate's `shipped/sim.toml` for the reasons). The
-/// configuration crate validates them against the rest of the configuration.
+/// (the default is the shipped value, see the configuration crate's `shipped/sim.toml` for
+/// the reasons). The configuration crate validates them against the rest of the
+/// configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SupervisorConfig {
