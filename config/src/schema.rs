@@ -319,7 +319,23 @@ pub struct BackendConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BackendKind {
+    /// The simulated rig `eha-sim`, over iceoryx2 shared memory (`[backend.sim]`).
     Sim,
+    /// A PCI-DAS1602/16 card with a Gurley LE18 encoder (cargo feature `das1602`).
+    Das1602,
+    /// A CANopen I/O node over SocketCAN (cargo feature `canopen`).
+    Canopen,
+}
+
+impl BackendKind {
+    /// The name in the configuration file, which is also the backend's cargo feature.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Sim => "sim",
+            BackendKind::Das1602 => "das1602",
+            BackendKind::Canopen => "canopen",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

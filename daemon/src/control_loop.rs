@@ -30,8 +30,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use eha_config::{Config, OverrunPolicy};
 use eha_control::estimator::Ekf;
 use eha_control::reference::Reference;
-use eha_hal::pacing::{Overrun, Pacer, RigPaced, WallClock};
 pub use eha_hal::HalCall;
+use eha_hal::pacing::{Overrun, Pacer, RigPaced, WallClock};
 use eha_hal::{EnableOutput as _, ErrorKind, Rig};
 use eha_supervisor::{Limits, Supervisor};
 
@@ -248,7 +248,11 @@ pub fn run_with<R: Rig>(
     // A rig that can pace the loop does; otherwise the loop keeps time, at real-time priority.
     let rig_paced = RigPaced::new(&mut rig).ok();
     let real_time = rig_paced.is_none_or(|p| Pacer::Rig(p).real_time());
-    rt::prepare_thread(real_time.then_some(settings.priority), settings.cpu, &mut report);
+    rt::prepare_thread(
+        real_time.then_some(settings.priority),
+        settings.cpu,
+        &mut report,
+    );
     on_ready(&report);
     let mut state = period::LoopState::new(&settings, &mut parts);
     let pacer = match rig_paced {
@@ -288,7 +292,9 @@ pub fn run_with<R: Rig>(
         Err(e) => Some(e.to_string()),
     };
     let safe_state_error = match rig.enable_output().map(|mut o| o.set_enabled(false)) {
-        Some(Err(e)) if safe_state_error.is_none() => Some(format!("dropping the enable output: {e}")),
+        Some(Err(e)) if safe_state_error.is_none() => {
+            Some(format!("dropping the enable output: {e}"))
+        }
         _ => safe_state_error,
     };
     state.enabled = false;
@@ -317,6 +323,7 @@ mod tests {
     use super::*;
     use eha_config::Config;
     use eha_control::controller::{ControlInput, Controller};
+    use eha_hal::pacing::RigPacing;
     use eha_hal::{Lifecycle, PositionSensor, TruthTap};
     use eha_sim::{InProcessRig, SimRigConfig};
 
@@ -414,6 +421,7 @@ mod tests {
         assert_eq!(drain(rx).len(), 7);
         // The plant's next period runs on the safe command: zero pump speed.
         let mut rig = out.rig;
+        rig.await_period().unwrap();
         rig.read().unwrap();
         assert_eq!(rig.truth().unwrap().u_applied, 0.0);
     }
@@ -442,6 +450,7 @@ mod tests {
         assert!(recs[3].saturated);
         // The plant's next period runs on the safe command.
         let mut rig = out.rig;
+        rig.await_period().unwrap();
         rig.read().unwrap();
         assert_eq!(rig.truth().unwrap().u_applied, 0.0);
     }

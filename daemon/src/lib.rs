@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod assemble;
+pub mod backend;
 pub mod control_loop;
 pub mod control_plane;
 pub mod logging;

@@ -386,7 +386,6 @@ mod tests {
         let kind = config.controller.kind;
         let parts = crate::assemble::parts(&config).unwrap();
         let settings = LoopSettings {
-            lockstep: true,
             overrun_policy: OverrunPolicy::Skip,
             cpu: None,
             ..LoopSettings::for_run(&config, periods)

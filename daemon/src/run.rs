@@ -7,7 +7,6 @@ use std::time::{Duration, Instant};
 
 use eha_config::{Config, SimMode};
 use eha_hal::Lifecycle;
-use eha_hal::shm::{ShmConfig, ShmMode, ShmRig};
 
 use crate::assemble::{self, AssembleError};
 use crate::control_loop::schedule::{self, ScheduleError, SwitchAt};
@@ -16,7 +15,7 @@ use crate::plot;
 use crate::report::{self, RunSummary};
 use crate::rt::{self, RtReport};
 use crate::service::Trip;
-use crate::sim_process::{self, SimProcess, SimProcessError};
+use crate::sim_process::SimProcessError;
 use crate::telemetry::{self, TelemetryError};
 
 /// Records held in the ring: 16 s at 1 kHz, far more than the writer ever lags.
@@ -62,6 +61,8 @@ pub enum RunError {
     Sim(#[from] SimProcessError),
     #[error("rig: {0}")]
     Rig(String),
+    #[error("{0}")]
+    Backend(String),
     #[error(transparent)]
     Telemetry(#[from] TelemetryError),
     #[error("cannot start the loop thread: {0}")]
@@ -81,66 +82,6 @@ fn write_file(path: &Path, text: &str) -> Result<(), RunError> {
         path: path.display().to_string(),
         source,
     })
-}
-
-/// Starts the simulator when `backend.sim.spawn` says so (`sim_bin`, default: next to this
-/// executable; it reads `config_path`), connects to it over shared memory, and configures and
-/// activates the rig: I/O open, zero pump speed. Shared by a run and the service.
-pub fn connect_rig(
-    config: &Config,
-    config_path: &Path,
-    sim_bin: Option<&Path>,
-) -> Result<(Option<SimProcess>, ShmRig), RunError> {
-    let sim_cfg = &config.backend.sim;
-    let connect_timeout = Duration::from_millis(sim_cfg.connect_timeout_ms);
-    let sim = if sim_cfg.spawn {
-        let bin = sim_bin
-            .map(Path::to_path_buf)
-            .unwrap_or_else(sim_process::default_sim_binary);
-        tracing::info!(
-            "starting {} (instance {}, {})",
-            bin.display(),
-            sim_cfg.instance,
-            sim_cfg.mode.name()
-        );
-        // The CPU next to the loop's, when there is one.
-        let sim_cpu = config
-            .control_loop
-            .cpu
-            .filter(|_| rt::available_cpus() > 1)
-            .map(|c| if c == 0 { 1 } else { c - 1 });
-        Some(SimProcess::start(
-            &bin,
-            config_path,
-            &sim_cfg.instance,
-            sim_cfg.mode.name(),
-            sim_cpu,
-            connect_timeout,
-        )?)
-    } else {
-        None
-    };
-
-    let lockstep = sim_cfg.mode == SimMode::Lockstep;
-    let mut rig = ShmRig::connect(ShmConfig {
-        instance: sim_cfg.instance.clone(),
-        mode: if lockstep {
-            ShmMode::Lockstep
-        } else {
-            ShmMode::Realtime
-        },
-        resolution_m: config.sensor.resolution,
-        connect_timeout,
-        sample_timeout: Duration::from_millis(sim_cfg.sample_timeout_ms),
-        max_volts: config.actuator.max_volts,
-        spin: Duration::from_micros(sim_cfg.spin_us),
-    })
-    .map_err(|e| RunError::Rig(e.to_string()))?;
-    rig.configure()
-        .map_err(|e| RunError::Rig(format!("configure: {e}")))?;
-    rig.activate()
-        .map_err(|e| RunError::Rig(format!("activate: {e}")))?;
-    Ok((sim, rig))
 }
 
 /// Runs the job; the summary is returned even when the loop stopped on a fault (see
@@ -164,7 +105,8 @@ pub fn run(opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary, RunEr
 
     let sim_cfg = &config.backend.sim;
     let lockstep = sim_cfg.mode == SimMode::Lockstep;
-    let (mut sim, rig) = connect_rig(config, &config_path, opts.sim_bin.as_deref())?;
+    let crate::backend::Connected { rig, mut sim } =
+        crate::backend::connect(config, &config_path, opts.sim_bin.as_deref())?;
 
     let mut rt_report = RtReport::default();
     let _dma_guard = if lockstep {

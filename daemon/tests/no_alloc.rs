@@ -99,7 +99,6 @@ fn loop_allocations(periods: u64, switching: bool) -> u64 {
     let (producer, consumer) = telemetry::ring(4096);
     let settings = LoopSettings {
         period_ns: 1_000_000,
-        lockstep: true,
         overrun_policy: OverrunPolicy::Skip,
         cpu: None,
         ..LoopSettings::for_run(&config, periods)
@@ -198,7 +197,6 @@ fn service_allocations(periods: u64, busy: bool) -> (u64, u64) {
     let settings = LoopSettings {
         period_ns: 1_000_000,
         periods,
-        lockstep: true,
         overrun_policy: OverrunPolicy::Skip,
         cpu: None,
         ..LoopSettings::for_service(&config)

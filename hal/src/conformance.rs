@@ -7,9 +7,8 @@
 
 use crate::pacing::RigPacing;
 use crate::{
-    Actuator, EnableOutput, Error, ErrorKind, EstopInput, Lifecycle, LifecycleState, PositionSensor,
-    Rig, Sample,
-    TruthTap,
+    Actuator, EnableOutput, Error, ErrorKind, EstopInput, Lifecycle, LifecycleState,
+    PositionSensor, Rig, Sample, TruthTap,
 };
 
 /// What a backend's test provides to the suite.
@@ -129,7 +128,10 @@ fn lifecycle<H: Harness>(h: &mut H) -> Outcome {
     const C: &str = "lifecycle";
     let mut rig = h.rig();
     assert_eq!(rig.state(), LifecycleState::Unconfigured, "{C}: a new rig");
-    assert_eq!(kind(C, "read unconfigured", rig.read()), ErrorKind::NotActive);
+    assert_eq!(
+        kind(C, "read unconfigured", rig.read()),
+        ErrorKind::NotActive
+    );
     assert_eq!(
         kind(C, "activate unconfigured", rig.activate()),
         ErrorKind::NotActive
@@ -144,7 +146,11 @@ fn lifecycle<H: Harness>(h: &mut H) -> Outcome {
     assert_eq!(rig.state(), LifecycleState::Inactive, "{C}: deactivated");
     // Configuring again starts afresh; a rig that paces is still at its first period.
     ok(C, "configure again", rig.configure());
-    assert_eq!(rig.state(), LifecycleState::Inactive, "{C}: configured again");
+    assert_eq!(
+        rig.state(),
+        LifecycleState::Inactive,
+        "{C}: configured again"
+    );
     let first = ok(C, "read", rig.read());
     if rig.rig_pacing().is_some() {
         assert_eq!(first.seq, 0, "{C}: a new run starts at 0");
@@ -152,8 +158,14 @@ fn lifecycle<H: Harness>(h: &mut H) -> Outcome {
     ok(C, "shutdown", rig.shutdown());
     assert_eq!(rig.state(), LifecycleState::Finalized, "{C}: shut down");
     assert_eq!(kind(C, "read finalized", rig.read()), ErrorKind::NotActive);
-    assert_eq!(kind(C, "write_safe finalized", rig.write_safe()), ErrorKind::NotActive);
-    assert_eq!(kind(C, "configure finalized", rig.configure()), ErrorKind::NotActive);
+    assert_eq!(
+        kind(C, "write_safe finalized", rig.write_safe()),
+        ErrorKind::NotActive
+    );
+    assert_eq!(
+        kind(C, "configure finalized", rig.configure()),
+        ErrorKind::NotActive
+    );
     ok(C, "shutdown twice", rig.shutdown());
     Outcome::Passed
 }
@@ -162,11 +174,20 @@ fn lifecycle<H: Harness>(h: &mut H) -> Outcome {
 fn refusals<H: Harness>(h: &mut H) -> Outcome {
     const C: &str = "refusals";
     let mut rig = h.rig();
-    assert_eq!(kind(C, "write unconfigured", rig.write(1.0)), ErrorKind::NotActive);
+    assert_eq!(
+        kind(C, "write unconfigured", rig.write(1.0)),
+        ErrorKind::NotActive
+    );
     ok(C, "configure", rig.configure());
-    assert_eq!(kind(C, "write inactive", rig.write(1.0)), ErrorKind::NotActive);
+    assert_eq!(
+        kind(C, "write inactive", rig.write(1.0)),
+        ErrorKind::NotActive
+    );
     ok(C, "activate", rig.activate());
-    assert_eq!(kind(C, "write NaN", rig.write(f64::NAN)), ErrorKind::InvalidData);
+    assert_eq!(
+        kind(C, "write NaN", rig.write(f64::NAN)),
+        ErrorKind::InvalidData
+    );
     assert_eq!(
         kind(C, "write infinity", rig.write(f64::INFINITY)),
         ErrorKind::InvalidData
@@ -174,7 +195,10 @@ fn refusals<H: Harness>(h: &mut H) -> Outcome {
     ok(C, "write 0 V", rig.write(0.0));
     ok(C, "write_safe after a write", rig.write_safe());
     ok(C, "deactivate", rig.deactivate());
-    assert_eq!(kind(C, "write deactivated", rig.write(1.0)), ErrorKind::NotActive);
+    assert_eq!(
+        kind(C, "write deactivated", rig.write(1.0)),
+        ErrorKind::NotActive
+    );
     ok(C, "shutdown", rig.shutdown());
     Outcome::Passed
 }
@@ -297,7 +321,11 @@ fn rig_pacing<H: Harness>(h: &mut H) -> Outcome {
     // The safe command after a command in the same period does not add a period.
     ok(C, "write_safe", rig.write_safe());
     let s = next_sample(C, &mut rig);
-    assert_eq!(s.seq, s0.seq + 6, "{C}: a write and a write_safe are one period");
+    assert_eq!(
+        s.seq,
+        s0.seq + 6,
+        "{C}: a write and a write_safe are one period"
+    );
     ok(C, "shutdown", rig.shutdown());
     Outcome::Passed
 }
@@ -315,7 +343,12 @@ fn truth<H: Harness>(h: &mut H) -> Outcome {
     for _ in 0..5 {
         let s = ok(C, "read", rig.read());
         if let Some(t) = rig.truth_tap().and_then(|mut t| t.truth()) {
-            assert!(t.seq <= s.seq, "{C}: truth {} ahead of sample {}", t.seq, s.seq);
+            assert!(
+                t.seq <= s.seq,
+                "{C}: truth {} ahead of sample {}",
+                t.seq,
+                s.seq
+            );
             assert!(
                 t.x.is_finite() && t.v.is_finite() && t.u_applied.is_finite(),
                 "{C}: {t:?}"
@@ -323,14 +356,21 @@ fn truth<H: Harness>(h: &mut H) -> Outcome {
         }
         ok(C, "write", rig.write(1.0));
         // Not yet waited for the period: the truth stays with the sample read.
-        if let Some(t) = rig.truth() {
-            assert!(t.seq <= s.seq, "{C}: truth {} ahead of sample {}", t.seq, s.seq);
+        if let Some(t) = rig.truth_state() {
+            assert!(
+                t.seq <= s.seq,
+                "{C}: truth {} ahead of sample {}",
+                t.seq,
+                s.seq
+            );
         }
         next_sample(C, &mut rig);
     }
     if rig.rig_pacing().is_some() {
         let s = ok(C, "read", rig.read());
-        let t = rig.truth().expect("a paced simulator knows the truth of its period");
+        let t = rig
+            .truth_state()
+            .expect("a paced simulator knows the truth of its period");
         assert_eq!(t.seq, s.seq, "{C}: truth and sample of the same period");
     }
     ok(C, "shutdown", rig.shutdown());

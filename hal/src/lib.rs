@@ -1,5 +1,4 @@
 #![doc = include_str!("../README.md")]
-
 #![allow(missing_docs)] // TODO(issue 11): warn once shm/ and msg.rs are documented
 
 #[cfg(feature = "conformance")]
@@ -117,7 +116,6 @@ impl core::fmt::Display for HalCall {
         })
     }
 }
-
 
 /// The true plant state, known only to a simulated rig; for evaluation, never for control.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -280,7 +278,7 @@ pub trait Rig: PositionSensor + Actuator + Lifecycle + Send {
     fn rig_pacing(&mut self) -> Option<Self::Pacing<'_>>;
 
     /// Shorthand: the truth, if the rig has a tap and knows it.
-    fn truth(&mut self) -> Option<TruthState> {
+    fn truth_state(&mut self) -> Option<TruthState> {
         self.truth_tap().and_then(|mut t| t.truth())
     }
 }

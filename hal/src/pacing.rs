@@ -155,7 +155,9 @@ pub struct RigPaced {
 
 /// The rig cannot pace the loop (it has no [`RigPacing`], or not in its current mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("this rig cannot pace the loop (no rig pacing capability in its current mode): use the wall clock")]
+#[error(
+    "this rig cannot pace the loop (no rig pacing capability in its current mode): use the wall clock"
+)]
 pub struct NoRigPacing;
 
 impl RigPaced {
@@ -248,10 +250,7 @@ mod tests {
             ..c
         };
         assert_eq!(catch_up.end(1).next, 1);
-        let near_end = WallClock {
-            periods: 2,
-            ..c
-        };
+        let near_end = WallClock { periods: 2, ..c };
         assert_eq!(near_end.end(1).next, 2);
     }
 
@@ -259,7 +258,13 @@ mod tests {
     fn an_end_before_the_next_boundary_is_on_time() {
         let c = WallClock::start(1_000_000_000, 10, Overrun::Skip);
         let e = c.end(1);
-        assert_eq!(e, PeriodEnd { overrun_ns: 0, next: 1 });
+        assert_eq!(
+            e,
+            PeriodEnd {
+                overrun_ns: 0,
+                next: 1
+            }
+        );
         assert!(!e.overran());
     }
 }

@@ -8,8 +8,8 @@ use std::cell::Cell;
 use std::time::Duration;
 
 use common::{shm_config, spawn_sim, unique_instance};
-use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::pacing::RigPacing;
+use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::{Actuator, Lifecycle, PositionSensor, TruthTap};
 
 struct CountingAllocator;

@@ -7,8 +7,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::{Proc, shm_config, spawn_sim, unique_instance};
-use eha_hal::shm::{ShmError, ShmMode, ShmRig};
 use eha_hal::pacing::RigPacing;
+use eha_hal::shm::{ShmError, ShmMode, ShmRig};
 use eha_hal::{
     Actuator, Error as _, ErrorKind, Lifecycle, LifecycleState, PositionSensor, Sample, TruthTap,
 };

@@ -574,7 +574,8 @@ fn every_reason_has_a_name_and_its_protocol_spelling() {
 /// counter, not the piston. Also with the +/-10 % friction drift of D.2.2.
 #[test]
 fn frozen_min_volts_moves_the_piston_well_within_frozen_periods() {
-    use eha_hal::{Lifecycle as _, PositionSensor, PumpActuator};
+    use eha_hal::pacing::RigPacing;
+    use eha_hal::{Actuator, Lifecycle as _, PositionSensor};
     use eha_sim::{InProcessRig, SimRigConfig};
     let mut config = Config::embedded_default();
     let l = config.supervisor_limits();
@@ -589,6 +590,7 @@ fn frozen_min_volts_moves_the_piston_well_within_frozen_periods() {
             let mut periods = None;
             for k in 1..=u64::from(l.config.frozen_periods) {
                 rig.write(sign * l.config.frozen_min_volts).unwrap();
+                rig.await_period().unwrap();
                 if rig.read().unwrap().position != y0 {
                     periods = Some(k);
                     break;

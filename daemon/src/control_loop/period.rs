@@ -15,8 +15,8 @@ use super::mailbox::{ReferenceSlot, Request};
 use super::safety::SafetyAck;
 use super::switching::SwitchRequest;
 use super::{LoopFault, LoopParts, LoopSettings, LoopStats};
-use eha_supervisor::{Accepted, Refused, Supervisor, SupervisorState};
 use crate::telemetry::TickRecord;
+use eha_supervisor::{Accepted, Refused, Supervisor, SupervisorState};
 
 /// Requests taken per period at most, so that a flood cannot stretch a period.
 const MAX_REQUESTS_PER_TICK: usize = 4;
@@ -157,15 +157,22 @@ fn one_period<R: Rig>(
     let wake = wait(rig, pacer, s, st, k)?;
     let m = read(rig, s, st, k)?;
     check_estop_input(rig, s, st, k)?;
-    let truth = rig.truth();
+    let truth = rig.truth_state();
     let c0 = now_ns();
     let boundary = take_boundary(parts, s, st, k);
     let reference = st.reference.at(k);
-    let estimate = parts.ekf.step(if m.fresh { m.y } else { f64::NAN }, st.u_prev);
+    let estimate = parts
+        .ekf
+        .step(if m.fresh { m.y } else { f64::NAN }, st.u_prev);
     let u_raw = control(parts, st, s, k, &m, estimate, boundary);
-    let u = st
-        .supervisor
-        .command(k, u_raw, reference.r, reference.dr, m.y, parts.bank.active());
+    let u = st.supervisor.command(
+        k,
+        u_raw,
+        reference.r,
+        reference.dr,
+        m.y,
+        parts.bank.active(),
+    );
     let compute_ns = now_ns() - c0;
     write(rig, s, st, k, u)?;
     let facts = Facts {
@@ -243,7 +250,12 @@ fn wait<R: Rig>(
 
 /// Reads the sample; the supervisor checks it.
 #[inline]
-fn read<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64) -> Result<Measured, Halt> {
+fn read<R: Rig>(
+    rig: &mut R,
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+) -> Result<Measured, Halt> {
     let m = match rig.read() {
         Ok(sample) => {
             if sample.status.stale {
@@ -359,7 +371,13 @@ fn control(
 /// Writes the command when the supervisor applies it, else the safe command; the enable
 /// output goes up before a driven write and down after a safe one.
 #[inline]
-fn write<R: Rig>(rig: &mut R, s: &LoopSettings, st: &mut LoopState, k: u64, u: f64) -> Result<(), Halt> {
+fn write<R: Rig>(
+    rig: &mut R,
+    s: &LoopSettings,
+    st: &mut LoopState,
+    k: u64,
+    u: f64,
+) -> Result<(), Halt> {
     if st.supervisor.wants_enable() && !st.enabled {
         set_enable(rig, s, st, k, true)?;
     }
@@ -678,4 +696,3 @@ pub(super) fn push_record(
         }
     }
 }
-

@@ -60,7 +60,6 @@ pub(crate) fn held_level_config() -> Config {
 
 fn settings(config: &Config, periods: u64) -> LoopSettings {
     LoopSettings {
-        lockstep: true,
         overrun_policy: OverrunPolicy::Skip,
         cpu: None,
         ..LoopSettings::for_run(config, periods)

@@ -39,7 +39,7 @@ use crate::assemble::{self, AssembleError};
 use crate::control_loop::{self, LoopFault, LoopSettings, LoopStats, StatusBoard};
 use crate::recording::RecordingMeta;
 use crate::rt::{self, RtReport};
-use crate::run::{self, RunError};
+use crate::run::RunError;
 use crate::sim_process::SimProcess;
 use handle::{Exclusive, Info};
 use recorder::{Recorder, RecorderView};
@@ -234,7 +234,9 @@ impl Service {
         let config_path = work_dir.join("config.toml");
         std::fs::write(&config_path, config.to_toml_string())
             .map_err(io(format!("write {}", config_path.display())))?;
-        let (sim, mut rig) = run::connect_rig(&config, &config_path, opts.sim_bin.as_deref())?;
+        let crate::backend::Connected { rig, sim } =
+            crate::backend::connect(&config, &config_path, opts.sim_bin.as_deref())?;
+        let crate::backend::Backend::Sim(mut shm) = rig;
         // A dead simulator is noticed within a period by a watcher off the loop thread.
         let peer = peer_loss::PeerLoss::new(config.backend.sim.on_peer_loss);
         let instance = config.backend.sim.instance.clone();
@@ -262,9 +264,9 @@ impl Service {
             dead,
             on_gone,
         };
-        rig.watch_peer(Duration::from_secs_f64(config.period()), hooks)
+        shm.watch_peer(Duration::from_secs_f64(config.period()), hooks)
             .map_err(|e| RunError::Rig(format!("watching the simulator: {e}")))?;
-        let mut service = Self::start_on(rig, config, opts.gains)?;
+        let mut service = Self::start_on(crate::backend::Backend::Sim(shm), config, opts.gains)?;
         peer.attach(service.stop.clone());
         service.peer = Some(peer);
         service.sim = sim;

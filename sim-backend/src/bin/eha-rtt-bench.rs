@@ -15,9 +15,9 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use eha_hal::msg::{CommandKind, CommandMsg, SAMPLE_VALID, SampleMsg, TruthMsg};
+use eha_hal::pacing::RigPacing;
 use eha_hal::shm::protocol::{self, ServiceNames};
 use eha_hal::shm::{ShmConfig, ShmMode, ShmRig, wait};
-use eha_hal::pacing::RigPacing;
 use eha_hal::{Actuator, Lifecycle, PositionSensor, Rig};
 use eha_sim::{InProcessRig, SimRigConfig};
 use iceoryx2::port::listener::ListenerWaitError;
