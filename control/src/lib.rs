@@ -8,5 +8,7 @@ pub mod model;
 pub mod params;
 pub mod reference;
 pub mod sliding;
+#[cfg(any(test, feature = "test-util"))]
+pub mod testing;
 
 pub use params::{EhaParams, ParamError};

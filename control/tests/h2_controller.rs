@@ -7,65 +7,22 @@
 //! H2-optimal controller is the LQG controller in current-estimator form, built from two DAREs
 //! (`analysis::dare`). Optimality is checked through `analysis::h2_norm` of `closed_loop`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use eha_control::EhaParams;
 use eha_control::analysis::{
     GeneralisedPlant, OutputFeedbackController, closed_loop, dare, h2_norm, simulate,
 };
 use eha_control::controller::{ControlInput, Controller, H2Block, H2Controller, SisoStateSpace};
-use eha_control::estimator::StateEstimate;
 use eha_control::model::design::{appendix_c_continuous, zoh_dyn};
 use eha_control::model::hpcs;
-use eha_control::reference::RefSample;
+use eha_control::testing::input_at_rest;
+use eha_test_support::{CountingAllocator, count_allocations};
 use nalgebra::{DMatrix, DVector};
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 fn input(r: f64, y: f64) -> ControlInput {
-    let sample = RefSample {
-        r,
-        dr: 0.0,
-        d2r: 0.0,
-    };
-    ControlInput {
-        t: 0.0,
-        reference: sample,
-        reference_next: sample,
-        measured: y,
-        estimate: StateEstimate {
-            x: y,
-            v: 0.0,
-            a: 0.0,
-        },
-        u_prev: 0.0,
-    }
+    input_at_rest(0.0, r, y)
 }
 
 fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -481,18 +438,19 @@ fn step_and_bumpless_init_do_not_allocate() {
     let inputs: Vec<ControlInput> = (0..1000)
         .map(|k| input(1e-3 * k as f64, if k % 10 == 0 { f64::NAN } else { 0.0 }))
         .collect();
-    let before = ALLOCATIONS.with(Cell::get);
-    let mut sum = 0.0;
-    for (k, i) in inputs.iter().enumerate() {
-        if k % 100 == 50 {
-            h2.init_bumpless(i, 1.0);
+    let (sum, allocations) = count_allocations(|| {
+        let mut sum = 0.0;
+        for (k, i) in inputs.iter().enumerate() {
+            if k % 100 == 50 {
+                h2.init_bumpless(i, 1.0);
+            }
+            sum += h2.step(i);
         }
-        sum += h2.step(i);
-    }
-    h2.reset();
-    let after = ALLOCATIONS.with(Cell::get);
+        h2.reset();
+        sum
+    });
     assert!(sum.is_finite());
-    assert_eq!(after - before, 0, "allocations in 1000 steps");
+    assert_eq!(allocations, 0, "allocations in 1000 steps");
 }
 
 #[test]

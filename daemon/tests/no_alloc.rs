@@ -7,12 +7,10 @@
 //! requests (arm, references in and out, e-stop, reset, disarm) and sensor faults that trip
 //! the supervisor.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 
-use eha_config::{Config, ControllerKind, H2Config, OverrunPolicy, StateSpaceConfig};
+use eha_config::{Config, ControllerKind, OverrunPolicy};
 use eha_daemon::control_loop::schedule::{self, SwitchAt};
 use eha_daemon::control_loop::{
     Command, LoopSettings, Request, StatusBoard, run_on_current_thread,
@@ -21,53 +19,14 @@ use eha_daemon::supervisor::TripReason;
 use eha_daemon::{assemble, telemetry};
 use eha_hal::Lifecycle;
 use eha_sim::{InProcessRig, SimRigConfig};
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use eha_test_support::{CountingAllocator, TestConfig, count_allocations};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
-/// Every controller buildable: a hand-made H2 pair (first-order reference model, PI on e2).
+/// Every controller buildable: the shipped rig with a hand-made H2 pair.
 fn config_with_h2() -> Config {
-    let mut config = Config::embedded_default();
-    let one = |v: f64| vec![vec![v]];
-    config.controller.h2 = Some(H2Config {
-        reference_model: StateSpaceConfig {
-            a: one(0.9),
-            b: one(0.1),
-            c: one(1.0),
-            d: one(0.0),
-        },
-        feedback: StateSpaceConfig {
-            a: one(1.0),
-            b: one(1.0),
-            c: one(20.0),
-            d: one(2000.0),
-        },
-    });
-    config
+    TestConfig::shipped().with_hand_made_h2().build()
 }
 
 /// Allocations made by this thread while the loop ran `periods` periods; with `switching`, two
@@ -105,9 +64,8 @@ fn loop_allocations(periods: u64, switching: bool) -> u64 {
         ..LoopSettings::for_run(&config, periods)
     };
     let stop = AtomicBool::new(false);
-    let before = ALLOCATIONS.with(Cell::get);
-    let outcome = run_on_current_thread(rig, parts, settings, producer, &stop);
-    let after = ALLOCATIONS.with(Cell::get);
+    let (outcome, allocations) =
+        count_allocations(|| run_on_current_thread(rig, parts, settings, producer, &stop));
     assert!(outcome.fault.is_none(), "{:?}", outcome.fault);
     assert_eq!(outcome.stats.ticks, periods);
     assert_eq!(outcome.stats.switches, expected_switches);
@@ -115,7 +73,7 @@ fn loop_allocations(periods: u64, switching: bool) -> u64 {
     // The pid the fresh one replaced came back out, to be dropped here.
     assert_eq!(handle.collect(), usize::from(switching));
     drop((outcome, consumer));
-    after - before
+    allocations
 }
 
 #[test]
@@ -204,9 +162,8 @@ fn service_allocations(periods: u64, busy: bool) -> (u64, u64) {
         ..LoopSettings::for_service(&config)
     };
     let stop = AtomicBool::new(false);
-    let before = ALLOCATIONS.with(Cell::get);
-    let outcome = run_on_current_thread(rig, parts, settings, producer, &stop);
-    let after = ALLOCATIONS.with(Cell::get);
+    let (outcome, allocations) =
+        count_allocations(|| run_on_current_thread(rig, parts, settings, producer, &stop));
     assert!(outcome.fault.is_none(), "{:?}", outcome.fault);
     assert_eq!(outcome.stats.ticks, periods);
     assert_eq!(
@@ -225,7 +182,7 @@ fn service_allocations(periods: u64, busy: bool) -> (u64, u64) {
         assert_eq!(commands.collect(), 2);
     }
     drop((outcome, consumer));
-    (after - before, trips)
+    (allocations, trips)
 }
 
 #[test]

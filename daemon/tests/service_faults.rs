@@ -65,9 +65,9 @@ fn drive_until_trip(
     kill_at: Option<u64>,
 ) -> Option<(Tripped, Config, Sim, eha_daemon::service::Service)> {
     let dir = tempfile::tempdir().unwrap().keep();
-    let instance = unique(tag);
+    let instance = unique_instance(tag);
     let config = lockstep_config(&dir, &instance);
-    let mut sim = Sim::start(&dir, &config, inject);
+    let mut sim = start_sim(&dir, &config, inject);
     let (service, api) = serve(&config);
     let path = api.record_start(Some(&format!("{tag}.csv"))).unwrap();
     api.arm().unwrap();
@@ -255,9 +255,9 @@ fn a_step_the_pump_cannot_follow_trips_on_the_following_error() {
 #[test]
 fn the_estop_trips_at_the_tick_it_is_taken_and_latches_until_reset() {
     let dir = tempfile::tempdir().unwrap().keep();
-    let instance = unique("estop");
+    let instance = unique_instance("estop");
     let config = lockstep_config(&dir, &instance);
-    let _sim = Sim::start(&dir, &config, &[]);
+    let _sim = start_sim(&dir, &config, &[]);
     let (service, api) = serve(&config);
     let path = api.record_start(Some("estop.csv")).unwrap();
     api.arm().unwrap();
@@ -323,14 +323,14 @@ fn a_killed_simulator_is_a_backend_error_that_persists() {
 #[test]
 fn a_dead_simulator_is_noticed_within_a_period_in_lockstep_and_the_service_stops() {
     let dir = tempfile::tempdir().unwrap().keep();
-    let instance = unique("dead");
+    let instance = unique_instance("dead");
     let mut config = lockstep_config(&dir, &instance);
     // Only the liveness watch can notice it before the hang guard gives up: a sample timeout
     // of 5 min would not.
     config.backend.sim.sample_timeout_ms = 300_000;
     config.backend.sim.peer_timeout_ms = 600_000;
     config.backend.sim.on_peer_loss = eha_config::PeerLossPolicy::Exit;
-    let mut sim = Sim::start(&dir, &config, &[]);
+    let mut sim = start_sim(&dir, &config, &[]);
     let (service, api) = serve(&config);
     api.record_start(Some("dead")).unwrap();
     api.arm().unwrap();

@@ -15,7 +15,7 @@ use service_common::*;
 #[test]
 fn arm_reference_two_switches_and_a_recording_without_gaps() {
     let dir = tempfile::tempdir().unwrap();
-    let instance = unique("operator");
+    let instance = unique_instance("operator");
     let mut config = lockstep_config(dir.path(), &instance);
     config.recording.mcap = true;
     // Gains files come only from the configured directories.
@@ -24,7 +24,7 @@ fn arm_reference_two_switches_and_a_recording_without_gaps() {
         .canonicalize()
         .unwrap();
     config.control.gains_dirs = vec![shipped.display().to_string()];
-    let _sim = Sim::start(dir.path(), &config, &[]);
+    let _sim = start_sim(dir.path(), &config, &[]);
     let (service, api) = serve(&config);
     let heartbeat = service.heartbeat();
 

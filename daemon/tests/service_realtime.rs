@@ -6,8 +6,7 @@
 
 mod service_common;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use eha_config::{ReferenceConfig, SimMode};
@@ -18,24 +17,20 @@ use service_common::*;
 #[ignore = "real time: run by hand on a quiet machine"]
 fn a_few_seconds_in_real_time() {
     let dir = tempfile::tempdir().unwrap();
-    let instance = unique("rt");
+    let instance = unique_instance("rt");
     let mut config = lockstep_config(dir.path(), &instance);
     config.backend.sim.mode = SimMode::Realtime;
     config.backend.sim.sample_timeout_ms = 1000;
     config.check("test").unwrap();
     let path = dir.path().join("rt.toml");
     std::fs::write(&path, config.to_toml_string()).unwrap();
-    let mut sim = Command::new(sim_binary())
-        .arg("--config")
-        .arg(&path)
-        .args(["--mode", "realtime"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(sim.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut sim = ChildGuard::spawn_with_lines(
+        Command::new(eha_test_support::bin("eha-sim"))
+            .arg("--config")
+            .arg(&path)
+            .args(["--mode", "realtime"]),
+    );
+    let line = sim.next_line(Duration::from_secs(30));
     assert!(line.starts_with("eha-sim ready"), "{line}");
     let (service, api) = serve(&config);
     api.arm().unwrap();
@@ -67,6 +62,5 @@ fn a_few_seconds_in_real_time() {
     ));
     api.shutdown();
     println!("{}", service.wait().unwrap());
-    let _ = sim.kill();
-    let _ = sim.wait();
+    sim.kill();
 }

@@ -7,51 +7,26 @@ use std::process::{Command, Output};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use eha_config::{Config, H2Config, ReferenceConfig, StateSpaceConfig};
+use eha_config::{Config, ReferenceConfig};
 use eha_hal::shm::ShmMode;
 use eha_sim::{ServeConfig, SimRig, SimRigConfig, SimServer};
-
-fn unique(tag: &str) -> String {
-    use std::sync::atomic::{AtomicU32, Ordering};
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "d{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    )
-}
+use eha_test_support::{TestConfig, unique_instance};
 
 fn scratch(tag: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(unique(tag));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(unique_instance(tag));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
 
-/// The 5 mm, 0.5 Hz sine with every controller built (a hand-made H2 pair: first-order
-/// reference model, PI on e2).
+/// The 5 mm, 0.5 Hz sine with every controller built (a hand-made H2 pair).
 fn config() -> Config {
-    let mut c = Config::embedded_default();
-    c.reference = ReferenceConfig::Sine {
-        amplitude: 0.005,
-        freq_hz: 0.5,
-    };
-    let one = |v: f64| vec![vec![v]];
-    c.controller.h2 = Some(H2Config {
-        reference_model: StateSpaceConfig {
-            a: one(0.9),
-            b: one(0.1),
-            c: one(1.0),
-            d: one(0.0),
-        },
-        feedback: StateSpaceConfig {
-            a: one(1.0),
-            b: one(1.0),
-            c: one(20.0),
-            d: one(2000.0),
-        },
-    });
-    c.check("test").unwrap();
-    c
+    TestConfig::shipped()
+        .reference(ReferenceConfig::Sine {
+            amplitude: 0.005,
+            freq_hz: 0.5,
+        })
+        .with_hand_made_h2()
+        .build()
 }
 
 /// The simulator's server for one lockstep client, on a thread; it ends when ehad shuts the
@@ -97,7 +72,7 @@ fn run(dir: &Path) -> (serde_json::Value, Vec<u8>) {
     let config = config();
     let config_path = dir.join("rig.toml");
     std::fs::write(&config_path, config.to_toml_string()).unwrap();
-    let instance = unique("sw");
+    let instance = unique_instance("sw");
     let server = serve(&config, &instance);
     let out = dir.join("run");
     let mut args = vec![

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{shm_config, spawn_sim, unique_instance};
+use common::{EXIT_TIMEOUT, shm_config, spawn_sim, unique_instance};
 use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::{ErrorKind, LifecycleState, Rig};
 use eha_sim::dac::Dac;
@@ -93,5 +93,5 @@ fn shm_rig_conforms() {
     let mut sim = spawn_sim(&instance, "lockstep", &[]);
     let mut rig = ShmRig::connect(shm_config(&instance, ShmMode::Lockstep)).unwrap();
     lockstep_conformance(&mut rig);
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }

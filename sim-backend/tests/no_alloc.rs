@@ -3,51 +3,17 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Duration;
 
-use common::{shm_config, spawn_sim, unique_instance};
+use common::{EXIT_TIMEOUT, shm_config, spawn_sim, unique_instance};
 use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::{Lifecycle, PositionSensor, PumpActuator, TruthTap};
-
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-// SAFETY: forwards every call to the system allocator unchanged.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use eha_test_support::{CountingAllocator, count_allocations};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
-fn periods(rig: &mut ShmRig, n: usize, pause: Option<Duration>) -> u64 {
+fn periods(rig: &mut ShmRig, n: usize, pause: Option<Duration>) {
     let mut x = 0.0;
     for _ in 0..n {
         let s = rig.read().unwrap();
@@ -60,7 +26,6 @@ fn periods(rig: &mut ShmRig, n: usize, pause: Option<Duration>) -> u64 {
             std::thread::sleep(p);
         }
     }
-    allocations()
 }
 
 #[test]
@@ -70,11 +35,11 @@ fn lockstep_read_write_truth_do_not_allocate() {
     let mut rig = ShmRig::connect(shm_config(&instance, ShmMode::Lockstep)).unwrap();
     rig.configure().unwrap();
     rig.activate().unwrap();
-    let before = periods(&mut rig, 200, None); // warm-up: connections, lazy statics
-    let after = periods(&mut rig, 3000, None);
-    assert_eq!(after - before, 0, "allocations in 3000 lockstep periods");
+    periods(&mut rig, 200, None); // warm-up: connections, lazy statics
+    let ((), allocations) = count_allocations(|| periods(&mut rig, 3000, None));
+    assert_eq!(allocations, 0, "allocations in 3000 lockstep periods");
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 /// A client window far shorter than the simulator's answer, against a simulator that blocks:
@@ -89,11 +54,11 @@ fn lockstep_waits_that_spin_out_and_block_do_not_allocate() {
     let mut rig = ShmRig::connect(cfg).unwrap();
     rig.configure().unwrap();
     rig.activate().unwrap();
-    let before = periods(&mut rig, 200, None);
-    let after = periods(&mut rig, 3000, None);
-    assert_eq!(after - before, 0, "allocations in 3000 lockstep periods");
+    periods(&mut rig, 200, None);
+    let ((), allocations) = count_allocations(|| periods(&mut rig, 3000, None));
+    assert_eq!(allocations, 0, "allocations in 3000 lockstep periods");
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -104,9 +69,9 @@ fn realtime_read_write_truth_do_not_allocate() {
     rig.configure().unwrap();
     rig.activate().unwrap();
     let pause = Some(Duration::from_micros(500));
-    let before = periods(&mut rig, 200, pause);
-    let after = periods(&mut rig, 1000, pause);
-    assert_eq!(after - before, 0, "allocations in 1000 real-time periods");
+    periods(&mut rig, 200, pause);
+    let ((), allocations) = count_allocations(|| periods(&mut rig, 1000, pause));
+    assert_eq!(allocations, 0, "allocations in 1000 real-time periods");
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }

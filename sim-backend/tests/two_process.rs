@@ -6,7 +6,7 @@ mod common;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{Proc, shm_config, spawn_sim, unique_instance};
+use common::{EXIT_TIMEOUT, READY_TIMEOUT, shm_config, spawn_sim, unique_instance};
 use eha_hal::shm::{ShmError, ShmMode, ShmRig};
 use eha_hal::{
     Error as _, ErrorKind, Lifecycle, LifecycleState, PositionSensor, PumpActuator, TruthTap,
@@ -48,7 +48,7 @@ fn lockstep_closed_loop_moves_the_piston_with_contiguous_seqs() {
 
     rig.shutdown().unwrap();
     assert_eq!(rig.state(), LifecycleState::Finalized);
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 /// The simulator behind shared memory and the in-process rig are the same model: the same
@@ -70,7 +70,7 @@ fn the_process_and_the_in_process_rig_agree_bit_for_bit() {
         assert_eq!(a, b, "period {k}");
     }
     shm.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 /// Object-safe shorthand for the agreement test.
@@ -128,7 +128,7 @@ fn no_wake_up_is_lost_whatever_the_spin_windows() {
         }
         assert_eq!(shm.stale_samples(), 0);
         shm.shutdown().unwrap();
-        assert!(sim.wait_exit().success());
+        assert!(sim.wait_exit(EXIT_TIMEOUT).success());
     }
 }
 
@@ -153,7 +153,7 @@ fn configure_again_replays_the_same_run() {
     assert_eq!(runs[0], runs[1]);
     assert!(runs[0][199] != 0.0);
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -201,7 +201,7 @@ fn a_client_of_the_other_mode_is_refused_with_a_clear_error() {
     assert!(matches!(e, ShmError::ModeMismatch { .. }), "{e}");
     assert!(e.to_string().contains("backend.sim.mode"), "{e}");
     sim.signal(libc::SIGTERM);
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -212,7 +212,7 @@ fn a_second_client_is_refused_while_the_first_is_connected() {
     let e = ShmRig::connect(shm_config(&instance, ShmMode::Lockstep)).unwrap_err();
     assert!(matches!(e, ShmError::InstanceBusy { .. }), "{e}");
     first.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -222,7 +222,7 @@ fn a_client_that_goes_away_without_shutdown_makes_the_sim_exit() {
     let mut rig = connect(&instance, ShmMode::Lockstep);
     rig.configure().unwrap();
     drop(rig);
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 /// Run by `a_killed_client_makes_the_sim_exit` in a child process of the test binary.
@@ -256,12 +256,11 @@ fn a_killed_client_makes_the_sim_exit() {
             "--nocapture",
         ])
         .env("EHA_TEST_HELPER_INSTANCE", &instance);
-    let mut helper = Proc::spawn(helper);
-    helper.wait_line("helper connected");
+    let mut helper = common::spawn(helper);
+    helper.wait_line("helper connected", READY_TIMEOUT);
     assert!(sim.is_running());
-    helper.child.kill().unwrap(); // SIGKILL: no destructor runs, the node is left dead.
-    helper.child.wait().unwrap();
-    assert!(sim.wait_exit().success());
+    helper.kill(); // SIGKILL: no destructor runs, the node is left dead.
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -270,7 +269,7 @@ fn sigterm_and_sigint_make_the_sim_exit_zero() {
         let instance = unique_instance("sig");
         let mut sim = spawn_sim(&instance, mode, &[]);
         sim.signal(sig);
-        assert!(sim.wait_exit().success(), "{mode}");
+        assert!(sim.wait_exit(EXIT_TIMEOUT).success(), "{mode}");
     }
 }
 
@@ -283,7 +282,7 @@ fn lockstep_peer_timeout_makes_the_sim_exit() {
     let mut rig = ShmRig::connect(cfg).unwrap();
     rig.configure().unwrap();
     // Connected, then silent: the simulator gives up on its own.
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
     // The client learns it on its next wait.
     rig.activate().unwrap();
     rig.write(0.0).unwrap();
@@ -315,7 +314,7 @@ fn realtime_mode_free_runs_and_read_never_blocks() {
     );
     rig.deactivate().unwrap();
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 #[test]
@@ -331,7 +330,7 @@ fn injected_nan_reaches_the_client_as_nan() {
         assert_eq!(s.position.is_nan(), (5..7).contains(&k), "seq {k}: {s:?}");
     }
     rig.shutdown().unwrap();
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }
 
 fn sim_with(args: &[&str]) -> std::process::Output {
@@ -374,7 +373,7 @@ fn a_second_simulator_for_the_same_instance_is_refused() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("already served"), "{stderr}");
     first.signal(libc::SIGTERM);
-    assert!(first.wait_exit().success());
+    assert!(first.wait_exit(EXIT_TIMEOUT).success());
 }
 
 /// A simulator killed mid-run: the client learns it on its next wait (not a plain timeout),
@@ -390,8 +389,7 @@ fn a_killed_simulator_is_reported_and_replaced() {
     rig.activate().unwrap();
     rig.write(1.0).unwrap();
     rig.read().unwrap();
-    sim.child.kill().unwrap();
-    sim.child.wait().unwrap();
+    sim.kill();
     rig.write(1.0).unwrap();
     let e = rig.read().unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Disconnected, "{e}");
@@ -403,5 +401,5 @@ fn a_killed_simulator_is_reported_and_replaced() {
     rig.configure().unwrap();
     assert_eq!(rig.read().unwrap().seq, 0);
     rig.shutdown().unwrap();
-    assert!(again.wait_exit().success());
+    assert!(again.wait_exit(EXIT_TIMEOUT).success());
 }

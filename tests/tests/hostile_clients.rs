@@ -11,13 +11,14 @@ use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, Stdio};
+use std::process::Command as Process;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use eha_daemon::control_plane::protocol::{self, ErrorKind};
 use eha_daemon::control_plane::{Client, ClientError, Command};
+use eha_tests::ChildGuard;
 use harness::{Daemon, Options, PATIENCE, as_user, ehactl_cmd, is_root, start, stderr, stdout};
 
 const OPERATOR_GID: u32 = 47_031;
@@ -226,7 +227,7 @@ fn duplicate_keys_never_arm_the_rig() {
 }
 
 /// Python holding `n` connections to `socket` as `uid`, until killed.
-fn hold_connections(socket: &Path, uid: u32, n: usize) -> Child {
+fn hold_connections(socket: &Path, uid: u32, n: usize) -> ChildGuard {
     let script = "import socket,sys,time\n\
         ss=[]\n\
         for _ in range(int(sys.argv[2])):\n\
@@ -234,17 +235,10 @@ fn hold_connections(socket: &Path, uid: u32, n: usize) -> Child {
         print('held', flush=True)\n\
         time.sleep(600)\n";
     let mut cmd = Process::new("/usr/bin/python3");
-    cmd.args(["-c", script])
-        .arg(socket)
-        .arg(n.to_string())
-        .stdout(Stdio::piped());
+    cmd.args(["-c", script]).arg(socket).arg(n.to_string());
     as_user(&mut cmd, uid, uid, &[]);
-    let mut child = cmd.spawn().expect("python3 runs");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert_eq!(line.trim(), "held");
+    let mut child = ChildGuard::spawn_with_lines(&mut cmd);
+    assert_eq!(child.next_line(PATIENCE).trim(), "held");
     child
 }
 
@@ -256,7 +250,7 @@ fn outsiders_cannot_fill_the_socket_and_idle_connections_close() {
         return; // needs other uids
     }
     let (d, _files) = daemon_with_dirs(Some(2));
-    let mut holders: Vec<Child> = (0..4)
+    let mut holders: Vec<ChildGuard> = (0..4)
         .map(|i| hold_connections(&d.socket, 48_200 + i, 16))
         .collect();
     let mut op = ehactl_cmd(&d.socket, &["estop"]);
@@ -269,10 +263,7 @@ fn outsiders_cannot_fill_the_socket_and_idle_connections_close() {
     as_user(&mut more, 48_200, 48_200, &[]);
     let e = stderr(&more.output().unwrap());
     assert!(e.contains("busy") && !e.contains("Broken pipe"), "{e}");
-    for h in &mut holders {
-        let _ = h.kill();
-        let _ = h.wait();
-    }
+    holders.clear(); // killed and reaped
     // A connection that says nothing is closed with a reason.
     let mut c = Client::connect(&d.socket, Some(PATIENCE)).unwrap();
     let line = c.read_line().unwrap().expect("a reason before the close");
@@ -299,16 +290,12 @@ fn ehactl_does_not_trust_a_server_of_another_user() {
         \x20   except OSError: pass\n\
         \x20   c.close()\n";
     let mut cmd = Process::new("/usr/bin/python3");
-    cmd.args(["-c", script]).arg(&socket).stdout(Stdio::piped());
+    cmd.args(["-c", script]).arg(&socket);
     as_user(&mut cmd, 48_300, 48_300, &[]);
-    let mut fake = cmd.spawn().unwrap();
-    let mut line = String::new();
-    BufReader::new(fake.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut fake = ChildGuard::spawn_with_lines(&mut cmd);
+    fake.next_line(PATIENCE);
     let o = ehactl_cmd(&socket, &["estop"]).output().unwrap();
-    let _ = fake.kill();
-    let _ = fake.wait();
+    drop(fake); // killed and reaped
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("uid 48300"), "{}", stderr(&o));
     assert!(!stdout(&o).contains("e-stop latched"));

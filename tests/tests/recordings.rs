@@ -40,6 +40,22 @@ fn wait_recording(
     }
 }
 
+/// Arms, drives a 2 mm sine at `freq_hz` and starts a recording named `name`.
+fn arm_sine_and_record(d: &Daemon, freq_hz: &str, name: &str) {
+    ok(d, &["arm"]);
+    let sine = [
+        "reference",
+        "set",
+        "sine",
+        "--amplitude",
+        "0.002",
+        "--freq",
+        freq_hz,
+    ];
+    ok(d, &sine);
+    ok(d, &["record", "start", "--name", name]);
+}
+
 #[test]
 fn record_start_takes_a_name_and_a_planted_symlink_redirects_no_write() {
     let mut d = start(&Options::default());
@@ -167,20 +183,7 @@ fn a_killed_daemon_leaves_whole_rows_and_plot_skips_a_cut_last_row_saying_so() {
         own_sim: true,
         ..Options::default()
     });
-    ok(&d, &["arm"]);
-    ok(
-        &d,
-        &[
-            "reference",
-            "set",
-            "sine",
-            "--amplitude",
-            "0.002",
-            "--freq",
-            "1",
-        ],
-    );
-    ok(&d, &["record", "start", "--name", "crash"]);
+    arm_sine_and_record(&d, "1", "crash");
     // Several chunks handed to the OS (a chunk is about 250 rows).
     wait_recording(&d, "records", |r| r["records"].as_u64().unwrap_or(0) > 3000);
     harness::signal(d.child.id(), libc::SIGKILL);
@@ -217,20 +220,7 @@ fn a_killed_daemon_leaves_whole_rows_and_plot_skips_a_cut_last_row_saying_so() {
 #[test]
 fn sigterm_records_the_final_safe_write() {
     let mut d = start(&Options::default());
-    ok(&d, &["arm"]);
-    ok(
-        &d,
-        &[
-            "reference",
-            "set",
-            "sine",
-            "--amplitude",
-            "0.002",
-            "--freq",
-            "5",
-        ],
-    );
-    ok(&d, &["record", "start", "--name", "term"]);
+    arm_sine_and_record(&d, "5", "term");
     wait_recording(&d, "records", |r| r["records"].as_u64().unwrap_or(0) > 300);
     let exit = d.terminate();
     assert!(exit.success(), "{exit}\n{}", d.log_text());

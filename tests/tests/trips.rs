@@ -105,9 +105,7 @@ fn a_killed_simulator_trips_and_reset_is_refused_while_it_is_gone() {
         ..Options::default()
     });
     ok(&d, &["arm"]);
-    let sim = d.sim.as_mut().unwrap();
-    sim.kill().unwrap();
-    sim.wait().unwrap();
+    d.sim.as_mut().unwrap().kill();
     let s = wait_fault(&d);
     assert_eq!(s["trip"]["reason"], "backend_error", "{s}");
     assert_eq!(s["command_volts"].as_f64(), Some(0.0), "{s}");

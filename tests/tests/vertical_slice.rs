@@ -191,7 +191,7 @@ fn malformed_config_is_a_clear_error() {
     assert!(!err.contains("panicked"), "{err}");
 
     let out_of_range = dir.path().join("range.toml");
-    let text = eha_tests_shipped().replace("mass = 20.0", "mass = -20.0");
+    let text = eha_test_support::shipped_toml_replacing("mass = 20.0", "mass = -20.0");
     std::fs::write(&out_of_range, text).unwrap();
     let o = ehad(&["--config", out_of_range.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
@@ -200,13 +200,6 @@ fn malformed_config_is_a_clear_error() {
         err.contains("`plant.mass` = -20: expected a finite number > 0"),
         "{err}"
     );
-}
-
-fn eha_tests_shipped() -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/shipped/sim.toml"),
-    )
-    .unwrap()
 }
 
 #[test]

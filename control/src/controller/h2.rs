@@ -435,27 +435,9 @@ impl Controller for H2Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::StateEstimate;
-    use crate::reference::RefSample;
 
     fn input(r: f64, y: f64) -> ControlInput {
-        let sample = RefSample {
-            r,
-            dr: 0.0,
-            d2r: 0.0,
-        };
-        ControlInput {
-            t: 0.0,
-            reference: sample,
-            reference_next: sample,
-            measured: y,
-            estimate: StateEstimate {
-                x: y,
-                v: 0.0,
-                a: 0.0,
-            },
-            u_prev: 0.0,
-        }
+        crate::testing::input_at_rest(0.0, r, y)
     }
 
     fn ss(a: &[&[f64]], b: &[f64], c: &[f64], d: f64) -> SisoStateSpace {

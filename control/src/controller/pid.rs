@@ -180,33 +180,12 @@ impl Controller for Pid {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::StateEstimate;
-    use crate::reference::RefSample;
     use approx::assert_relative_eq;
 
     const TS: f64 = 0.001;
 
     fn input(r: f64, y: f64) -> ControlInput {
-        ControlInput {
-            t: 0.0,
-            reference: RefSample {
-                r,
-                dr: 0.0,
-                d2r: 0.0,
-            },
-            reference_next: RefSample {
-                r,
-                dr: 0.0,
-                d2r: 0.0,
-            },
-            measured: y,
-            estimate: StateEstimate {
-                x: y,
-                v: 0.0,
-                a: 0.0,
-            },
-            u_prev: 0.0,
-        }
+        crate::testing::input_at_rest(0.0, r, y)
     }
 
     fn gains(kp: f64, ki: f64, kd: f64) -> PidGains {

@@ -675,9 +675,8 @@ mod tests {
     /// `s_{k+1} = Acl s_k` sample by sample.
     #[test]
     fn pid_closed_loop_matches_the_controller_step_by_step() {
-        use crate::controller::{ControlInput, Controller, Pid, PidGains};
-        use crate::estimator::StateEstimate;
-        use crate::reference::RefSample;
+        use crate::controller::{Pid, PidGains};
+        use crate::testing::regulate;
         let m = appendix_c_zoh(&p(), TS).unwrap();
         let gains = PidGains {
             kp: 800.0,
@@ -687,37 +686,19 @@ mod tests {
         };
         let acl = pid_closed_loop(&m, &gains).unwrap();
         let mut pid = Pid::new(gains, TS, 1e9).unwrap();
-        let mut x = Vector3::new(1e-3, 0.0, 0.0);
+        let x0 = Vector3::new(1e-3, 0.0, 0.0);
         let mut s = SMatrix::<f64, 6, 1>::zeros();
-        s.fixed_rows_mut::<3>(0).copy_from(&x);
-        s[5] = (m.c * x)[0]; // the controller's first y_{k-1} is y_0 (no derivative kick)
-        let still = RefSample {
-            r: 0.0,
-            dr: 0.0,
-            d2r: 0.0,
-        };
-        for k in 0..400 {
-            let y = (m.c * x)[0];
-            let u = pid.step(&ControlInput {
-                t: k as f64 * TS,
-                reference: still,
-                reference_next: still,
-                measured: y,
-                estimate: StateEstimate {
-                    x: y,
-                    v: 0.0,
-                    a: 0.0,
-                },
-                u_prev: 0.0,
-            });
-            x = m.a * x + m.b * u;
+        s.fixed_rows_mut::<3>(0).copy_from(&x0);
+        s[5] = (m.c * x0)[0]; // the controller's first y_{k-1} is y_0 (no derivative kick)
+        regulate(&mut pid, &m, x0, 400, |tick| {
+            let (k, x) = (tick.k, tick.x_next);
             s = acl * s;
             let scale = s.fixed_rows::<3>(0).norm().max(1e-12);
             assert!(
                 (x - s.fixed_rows::<3>(0)).norm() <= 1e-9 * scale,
                 "tick {k}: controller {x} vs matrix {s}"
             );
-        }
+        });
         // A bad gain is a clear error naming the field.
         let bad = PidGains { kd: -1.0, ..gains };
         assert_eq!(pid_closed_loop(&m, &bad).unwrap_err().field, "kd");

@@ -225,7 +225,7 @@ fn bad_requests_are_errors_that_name_the_problem() {
     .unwrap_err();
     assert!(e.to_string().contains("--euler"), "{e}");
     // A plant file with a non-finite parameter is refused at load, naming the field.
-    let text = eha_config::EMBEDDED_SIM.replace("mass = 20.0", "mass = nan");
+    let text = eha_test_support::shipped_toml_replacing("mass = 20.0", "mass = nan");
     let e = Target::from_toml_str(&text, "rig.toml").unwrap_err();
     assert_eq!(e.field(), Some("plant.mass"), "{e}");
 }

@@ -3,10 +3,9 @@
 //! itself, a Riccati iteration, closed-form 2x2 eigenvalues. Plus the gains-file round trip.
 
 use eha_config::{Config, Gains, GainsFile};
-use eha_control::controller::{ControlInput, Controller, Pid, PidGains};
-use eha_control::estimator::StateEstimate;
+use eha_control::controller::{Pid, PidGains};
 use eha_control::model::design::appendix_c_zoh;
-use eha_control::reference::RefSample;
+use eha_control::testing::regulate;
 use eha_synth::smc::{DesignModel, PlantModel, RegularForm};
 use eha_synth::tool::{Method, Options, Target, synthesise};
 use nalgebra::{Matrix2, RowVector2, Vector2};
@@ -30,32 +29,14 @@ fn round_trip(file: &GainsFile) -> GainsFile {
 fn simulated_decay(gains: PidGains, ts: f64) -> f64 {
     let m = appendix_c_zoh(&eha_control::EhaParams::THESIS, ts).unwrap();
     let mut pid = Pid::new(gains, ts, 1e12).unwrap();
-    let still = RefSample {
-        r: 0.0,
-        dr: 0.0,
-        d2r: 0.0,
-    };
-    let mut x = nalgebra::Vector3::new(1e-3, 0.0, 0.0);
     const WINDOW: usize = 200;
     const WINDOWS: usize = 20;
     let mut peaks = [0.0_f64; WINDOWS];
-    for (k, peak) in (0..WINDOW * WINDOWS).map(|k| (k, k / WINDOW)) {
-        let y = (m.c * x)[0];
-        peaks[peak] = peaks[peak].max(y.abs());
-        let u = pid.step(&ControlInput {
-            t: k as f64 * ts,
-            reference: still,
-            reference_next: still,
-            measured: y,
-            estimate: StateEstimate {
-                x: y,
-                v: 0.0,
-                a: 0.0,
-            },
-            u_prev: 0.0,
-        });
-        x = m.a * x + m.b * u;
-    }
+    let x0 = nalgebra::Vector3::new(1e-3, 0.0, 0.0);
+    regulate(&mut pid, &m, x0, WINDOW * WINDOWS, |tick| {
+        let peak = &mut peaks[tick.k / WINDOW];
+        *peak = peak.max(tick.y.abs());
+    });
     // Skip the first windows (faster modes still present); per-sample ratio of the peaks.
     let (a, b) = (peaks[5], peaks[WINDOWS - 1]);
     (b / a).powf(1.0 / ((WINDOWS - 1 - 5) * WINDOW) as f64)

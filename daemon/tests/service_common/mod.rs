@@ -5,111 +5,58 @@
 
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use eha_config::{Config, SimMode};
+use eha_config::Config;
 use eha_daemon::service::{Refusal, ServeOptions, Service, ServiceApi, Status};
+use eha_test_support::{TestConfig, bin};
 
-/// `eha-sim` next to the test executable's directory (target/<profile>/eha-sim), built by
-/// `cargo build --bins` before the tests (as the README's test command does).
-pub fn sim_binary() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .expect("target directory");
-    let path = dir.join("eha-sim");
-    assert!(
-        path.exists(),
-        "{} is not built: build the binaries first (`cargo build --workspace --bins && cargo test --workspace`)",
-        path.display()
-    );
-    path
-}
-
-pub fn unique(tag: &str) -> String {
-    use std::sync::atomic::{AtomicU32, Ordering};
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "s{}-{tag}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    )
-}
+pub use eha_test_support::{ChildGuard, unique_instance};
 
 /// The shipped rig in lockstep against a simulator started by the test, recordings in `dir`.
 pub fn lockstep_config(dir: &Path, instance: &str) -> Config {
-    let mut c = Config::embedded_default();
-    c.backend.sim.mode = SimMode::Lockstep;
-    c.backend.sim.spawn = false;
-    c.backend.sim.instance = instance.to_string();
-    // A killed simulator is noticed after this long (a lockstep read waits for the sample).
-    c.backend.sim.sample_timeout_ms = 300;
-    // The fault tests look at the service after the simulator died: it stays up in fault.
-    c.backend.sim.on_peer_loss = eha_config::PeerLossPolicy::Fault;
-    c.control_loop.cpu = None;
-    c.recording.dir = dir.display().to_string();
-    c.recording.mcap = false;
-    c.check("test").unwrap();
-    c
+    TestConfig::shipped()
+        .lockstep()
+        .own_simulator()
+        .instance(instance)
+        .unpinned()
+        .recordings_in(dir)
+        .edit(|c| {
+            // A killed simulator is noticed after this long (a lockstep read waits for the
+            // sample).
+            c.backend.sim.sample_timeout_ms = 300;
+            // The fault tests look at the service after the simulator died: it stays up in
+            // fault.
+            c.backend.sim.on_peer_loss = eha_config::PeerLossPolicy::Fault;
+        })
+        .build()
 }
 
 /// A running `eha-sim`; killed when dropped.
-pub struct Sim {
-    child: Child,
-}
+pub type Sim = ChildGuard;
 
-impl Sim {
-    /// Starts `eha-sim` for `config` (written to `dir`) with the `--inject` faults, and waits
-    /// for its ready line.
-    pub fn start(dir: &Path, config: &Config, inject: &[String]) -> Sim {
-        let path = dir.join(format!("{}.toml", config.backend.sim.instance));
-        std::fs::write(&path, config.to_toml_string()).unwrap();
-        let mut cmd = Command::new(sim_binary());
-        cmd.arg("--config")
-            .arg(&path)
-            .args(["--mode", "lockstep", "--peer-timeout-ms", "0"])
-            .env("RUST_LOG", "warn")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit());
-        for f in inject {
-            cmd.args(["--inject", f]);
-        }
-        let mut child = cmd.spawn().expect("eha-sim starts");
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut lines = BufReader::new(stdout).lines();
-            if let Some(Ok(line)) = lines.next() {
-                let _ = tx.send(line);
-            }
-            // Keep draining so the simulator never blocks on a full pipe.
-            for _ in lines {}
-        });
-        let line = rx
-            .recv_timeout(Duration::from_secs(30))
-            .expect("eha-sim reports ready");
-        assert!(line.starts_with("eha-sim ready"), "{line}");
-        Sim { child }
+/// Starts `eha-sim` for `config` (written to `dir`) with the `--inject` faults, and waits for
+/// its ready line.
+pub fn start_sim(dir: &Path, config: &Config, inject: &[String]) -> Sim {
+    let path = dir.join(format!("{}.toml", config.backend.sim.instance));
+    std::fs::write(&path, config.to_toml_string()).unwrap();
+    let mut cmd = Command::new(bin("eha-sim"));
+    cmd.arg("--config")
+        .arg(&path)
+        .args(["--mode", "lockstep", "--peer-timeout-ms", "0"])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stderr(Stdio::inherit());
+    for f in inject {
+        cmd.args(["--inject", f]);
     }
-
-    /// SIGKILL: the rig's backend vanishes mid-run.
-    pub fn kill(&mut self) {
-        self.child.kill().unwrap();
-        self.child.wait().unwrap();
-    }
-}
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+    let mut sim = ChildGuard::spawn_with_lines(&mut cmd);
+    let line = sim.next_line(Duration::from_secs(30));
+    assert!(line.starts_with("eha-sim ready"), "{line}");
+    sim
 }
 
 /// The service on `config`'s simulator.

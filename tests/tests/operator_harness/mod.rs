@@ -3,15 +3,14 @@
 //! fast and deterministic.
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::process::{Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use eha_config::{Config, SimMode};
 use eha_daemon::control_plane::{Client, Command as Request};
-use eha_tests::{bin, unique_instance};
+use eha_tests::{ChildGuard, bin, unique_instance};
 
 /// Upper bound on waits for a process to come up or go down: a hang guard, not a measurement.
 pub const PATIENCE: Duration = Duration::from_secs(60);
@@ -43,15 +42,17 @@ pub struct Options {
     pub stale_periods: Option<u32>,
 }
 
+/// A running `ehad serve`; on drop it and its simulator are killed and reaped (before the
+/// directory goes: the fields drop in this order).
 #[derive(Debug)]
 pub struct Daemon {
+    pub child: ChildGuard,
+    pub sim: Option<ChildGuard>,
     pub dir: tempfile::TempDir,
     pub socket: PathBuf,
     pub config: PathBuf,
     pub recordings: PathBuf,
     pub instance: String,
-    pub child: Child,
-    pub sim: Option<Child>,
     pub log: PathBuf,
 }
 
@@ -140,7 +141,7 @@ pub fn start(opts: &Options) -> Daemon {
     for (k, v) in &opts.env {
         cmd.env(k, v);
     }
-    let child = cmd.spawn().expect("ehad starts");
+    let child = ChildGuard::spawn(&mut cmd);
     let mut d = Daemon {
         dir,
         socket,
@@ -156,33 +157,19 @@ pub fn start(opts: &Options) -> Daemon {
 }
 
 /// eha-sim started by the test, returned once it printed its ready line.
-fn start_sim(config: &Path, instance: &str, faults: &[String]) -> Child {
-    let mut child = Command::new(bin("eha-sim"))
-        .arg("--config")
-        .arg(config)
-        .args(["--instance", instance, "--mode", "lockstep"])
-        .args(faults.iter().flat_map(|f| ["--inject", f.as_str()]))
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("eha-sim starts");
-    let out = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut lines = BufReader::new(out).lines();
-        for line in lines.by_ref().map_while(Result::ok) {
-            if line.starts_with("eha-sim ready") {
-                let _ = tx.send(());
-                break;
-            }
-        }
-        // Keep draining so the simulator never blocks on a full pipe.
-        for _ in lines {}
-    });
-    rx.recv_timeout(PATIENCE).expect("eha-sim ready");
-    child
+fn start_sim(config: &Path, instance: &str, faults: &[String]) -> ChildGuard {
+    let mut sim = ChildGuard::spawn_with_lines(
+        Command::new(bin("eha-sim"))
+            .arg("--config")
+            .arg(config)
+            .args(["--instance", instance, "--mode", "lockstep"])
+            .args(faults.iter().flat_map(|f| ["--inject", f.as_str()]))
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stderr(Stdio::inherit()),
+    );
+    sim.wait_line("eha-sim ready", PATIENCE);
+    sim
 }
 
 impl Daemon {
@@ -260,24 +247,6 @@ impl Daemon {
                 panic!("ehad serve did not exit:\n{}", self.log_text());
             }
             std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-        if let Some(sim) = &mut self.sim
-            && sim.try_wait().ok().flatten().is_none()
-        {
-            // A test that failed while the simulator was stopped leaves it stopped.
-            // SAFETY: kill(2) on our own, not yet reaped child.
-            unsafe { libc::kill(sim.id() as libc::pid_t, libc::SIGCONT) };
-            let _ = sim.kill();
-            let _ = sim.wait();
         }
     }
 }
