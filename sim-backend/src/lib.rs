@@ -13,4 +13,4 @@ pub use fault::{FaultKind, FaultSpec, RunTime};
 pub use in_process::{InProcessError, InProcessRig};
 pub use rig::{Output, SimError, SimRig, SimRigConfig};
 pub use sensor::{Noise, SensorModel};
-pub use server::{ExitReason, ServeConfig, ServeError, ServeStats, SimServer};
+pub use server::{ExitReason, ServeConfig, ServeStats, SimServeError, SimServer};

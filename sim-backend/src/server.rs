@@ -52,7 +52,7 @@ pub enum ExitReason {
 
 /// Why the server could not start or go on.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub enum ServeError {
+pub enum SimServeError {
     #[error("instance name {0:?}: expected 1 to 64 characters from A-Z a-z 0-9 _ -")]
     InvalidInstance(String),
     #[error(
@@ -128,28 +128,28 @@ impl core::fmt::Debug for SimServer {
 impl SimServer {
     /// Creates the services and ports of `cfg.instance`. When this returns, a client can
     /// connect.
-    pub fn new(rig: SimRig, cfg: ServeConfig) -> Result<Self, ServeError> {
+    pub fn new(rig: SimRig, cfg: ServeConfig) -> Result<Self, SimServeError> {
         if cfg.liveness_interval.is_zero() {
-            return Err(ServeError::ZeroDuration("liveness interval"));
+            return Err(SimServeError::ZeroDuration("liveness interval"));
         }
         if cfg.peer_timeout.is_some_and(|t| t.is_zero()) {
-            return Err(ServeError::ZeroDuration("peer timeout"));
+            return Err(SimServeError::ZeroDuration("peer timeout"));
         }
         if cfg.spin > protocol::MAX_SPIN {
-            return Err(ServeError::SpinTooLong {
+            return Err(SimServeError::SpinTooLong {
                 spin_us: cfg.spin.as_micros(),
                 max_us: protocol::MAX_SPIN.as_micros(),
             });
         }
         let names = ServiceNames::new(&cfg.instance)
-            .ok_or_else(|| ServeError::InvalidInstance(cfg.instance.clone()))?;
+            .ok_or_else(|| SimServeError::InvalidInstance(cfg.instance.clone()))?;
         let instance = cfg.instance.clone();
-        let ipc = |op: &'static str, detail: String| ServeError::Ipc {
+        let ipc = |op: &'static str, detail: String| SimServeError::Ipc {
             instance: instance.clone(),
             op,
             detail,
         };
-        let busy = || ServeError::AlreadyServed(instance.clone());
+        let busy = || SimServeError::AlreadyServed(instance.clone());
 
         let node = protocol::node(protocol::SIM_NODE_NAME)
             .map_err(|e| ipc("creating the node", format!("{e:?}")))?;
@@ -253,7 +253,7 @@ impl SimServer {
     }
 
     /// Serves until `Shutdown`, a stop signal (see [`signal`]) or the client's departure.
-    pub fn run(&mut self) -> Result<ExitReason, ServeError> {
+    pub fn run(&mut self) -> Result<ExitReason, SimServeError> {
         let reason = match self.cfg.mode {
             ShmMode::Lockstep => self.run_lockstep(),
             ShmMode::Realtime => self.run_realtime(),
@@ -262,7 +262,7 @@ impl SimServer {
         Ok(reason)
     }
 
-    fn run_lockstep(&mut self) -> Result<ExitReason, ServeError> {
+    fn run_lockstep(&mut self) -> Result<ExitReason, SimServeError> {
         let interval = self.cfg.liveness_interval;
         let mut last_command = Instant::now();
         let mut last_check = Instant::now();
@@ -302,7 +302,7 @@ impl SimServer {
         }
     }
 
-    fn handle_lockstep(&mut self, cmd: Command) -> Result<Option<ExitReason>, ServeError> {
+    fn handle_lockstep(&mut self, cmd: Command) -> Result<Option<ExitReason>, SimServeError> {
         match CommandKind::from_wire(cmd.kind) {
             Some(CommandKind::Reset) => {
                 self.stats.resets += 1;
@@ -330,7 +330,7 @@ impl SimServer {
         Ok(None)
     }
 
-    fn run_realtime(&mut self) -> Result<ExitReason, ServeError> {
+    fn run_realtime(&mut self) -> Result<ExitReason, SimServeError> {
         let interval = self.cfg.liveness_interval;
         let mut clock = AbsoluteClock::start(self.rig.period());
         let mut held_volts = 0.0;
@@ -390,7 +390,7 @@ impl SimServer {
     /// unless backing off (then drains stale wake-ups and looks once more), then blocks on
     /// the wake-up event for up to `slice`. The caller looks at the entry after this returns,
     /// whatever the reason.
-    fn wait_for_command(&mut self, slice: Duration) -> Result<(), ServeError> {
+    fn wait_for_command(&mut self, slice: Duration) -> Result<(), SimServeError> {
         let entry = &self.command_entry;
         let last = self.last_serial;
         let arrived = || (entry.get().serial != last).then_some(());
@@ -410,7 +410,7 @@ impl SimServer {
 
     /// Truth first, then the sample, then the wake-up: a client woken for sample k finds
     /// truth k already queued.
-    fn publish(&mut self, out: &Output) -> Result<(), ServeError> {
+    fn publish(&mut self, out: &Output) -> Result<(), SimServeError> {
         if let Err(e) = self.truth_pub.send_copy(out.truth) {
             return Err(self.ipc("publishing truth", format!("{e:?}")));
         }
@@ -459,8 +459,8 @@ impl SimServer {
         }
     }
 
-    fn ipc(&self, op: &'static str, detail: String) -> ServeError {
-        ServeError::Ipc {
+    fn ipc(&self, op: &'static str, detail: String) -> SimServeError {
+        SimServeError::Ipc {
             instance: self.cfg.instance.clone(),
             op,
             detail,
@@ -493,7 +493,7 @@ mod tests {
         .unwrap_err();
         assert_eq!(
             e,
-            ServeError::SpinTooLong {
+            SimServeError::SpinTooLong {
                 spin_us: 10_001,
                 max_us: 10_000
             }

@@ -16,8 +16,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use eha_daemon::control_plane::protocol::{self, ErrorKind};
-use eha_daemon::control_plane::{Client, ClientError, Command};
+use eha_daemon::control_plane::protocol::{self, ReplyErrorKind};
+use eha_daemon::control_plane::{Client, ClientError, OperatorCommand};
 use eha_tests::ChildGuard;
 use harness::{Daemon, Options, PATIENCE, as_user, ehactl_cmd, is_root, start, stderr, stdout};
 
@@ -124,7 +124,7 @@ fn requests_stuck_on_fifos_never_block_the_estop_or_status() {
         c.set_read_timeout(Some(PATIENCE)).unwrap();
         BufReader::new(&mut c).read_line(&mut line).unwrap();
         let e = refusal(protocol::parse_reply(line.trim_end()).unwrap());
-        assert_eq!(e.kind, ErrorKind::BadRequest, "{e:?}");
+        assert_eq!(e.kind, ReplyErrorKind::BadRequest, "{e:?}");
         assert!(
             e.message.contains("FIFO") || e.message.contains("beneath"),
             "{}",
@@ -221,7 +221,7 @@ fn sine_frequencies_beyond_what_the_loop_and_the_piston_allow_are_refused() {
 fn duplicate_keys_never_arm_the_rig() {
     let d = start(&Options::default());
     let e = refusal(ask(&d, r#"{"v":1,"cmd":"status","cmd":"arm"}"#));
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
     assert!(e.message.contains("duplicate key `cmd`"), "{}", e.message);
     assert_eq!(lifecycle(&d), "inactive");
 }
@@ -268,7 +268,7 @@ fn outsiders_cannot_fill_the_socket_and_idle_connections_close() {
     let mut c = Client::connect(&d.socket, Some(PATIENCE)).unwrap();
     let line = c.read_line().unwrap().expect("a reason before the close");
     let e = refusal(protocol::parse_reply(line.trim_end()).unwrap());
-    assert_eq!(e.kind, ErrorKind::Timeout);
+    assert_eq!(e.kind, ReplyErrorKind::Timeout);
     assert_eq!(c.read_line().unwrap(), None);
 }
 
@@ -368,10 +368,10 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
         .collect();
     let mut operator = d.client();
     for round in 0..10 {
-        operator.call(&Command::Arm).unwrap();
-        let done = operator.call(&Command::Estop).unwrap();
+        operator.call(&OperatorCommand::Arm).unwrap();
+        let done = operator.call(&OperatorCommand::Estop).unwrap();
         let requested = done["requested_at_tick"].as_u64().expect("stamped");
-        let s = operator.call(&Command::Status).unwrap();
+        let s = operator.call(&OperatorCommand::Status).unwrap();
         let trip = &s["trip"];
         assert_eq!(trip["reason"], "e_stop", "round {round}: {s}");
         let safe = trip["safe_at_tick"].as_u64().unwrap();
@@ -379,7 +379,7 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
             safe <= requested + 2,
             "round {round}: e-stop read at period {requested}, safe only at {safe}"
         );
-        operator.call(&Command::Reset).unwrap();
+        operator.call(&OperatorCommand::Reset).unwrap();
     }
     stop.store(true, Ordering::Relaxed);
     for t in threads {
@@ -388,7 +388,7 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
     // The loop ran throughout and still answers.
     let beat = d.status()["heartbeat"].as_u64().unwrap();
     d.wait_heartbeat_past(beat);
-    match Client::connect(&d.socket, Some(PATIENCE)).map(|mut c| c.call(&Command::Hello)) {
+    match Client::connect(&d.socket, Some(PATIENCE)).map(|mut c| c.call(&OperatorCommand::Hello)) {
         Ok(Ok(_)) => {}
         Ok(Err(ClientError::Refused(e))) => panic!("{e}"),
         other => panic!("{other:?}"),

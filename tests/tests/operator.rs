@@ -8,7 +8,7 @@ mod harness;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use eha_daemon::control_plane::{Client, Command};
+use eha_daemon::control_plane::{Client, OperatorCommand};
 use harness::{Daemon, Options, ok, start, stderr, stdout};
 
 fn json(d: &Daemon, args: &[&str]) -> serde_json::Value {
@@ -269,14 +269,14 @@ fn watch_streams_live_values() {
 fn status_round_trip_at_100_hz() {
     let d = start(&Options::default());
     let mut c = Client::connect(&d.socket, Some(Duration::from_secs(10))).unwrap();
-    let before = c.call(&Command::Stats).unwrap();
+    let before = c.call(&OperatorCommand::Stats).unwrap();
     let mut rtt = Vec::new();
     let mut beats = Vec::new();
     let period = Duration::from_millis(10);
     let mut next = Instant::now();
     for _ in 0..300 {
         let t = Instant::now();
-        let s = c.call(&Command::Status).unwrap();
+        let s = c.call(&OperatorCommand::Status).unwrap();
         rtt.push(t.elapsed().as_secs_f64() * 1e6);
         beats.push(s["heartbeat"].as_u64().unwrap());
         next += period;
@@ -284,7 +284,7 @@ fn status_round_trip_at_100_hz() {
             std::thread::sleep(wait);
         }
     }
-    let after = c.call(&Command::Stats).unwrap();
+    let after = c.call(&OperatorCommand::Stats).unwrap();
     rtt.sort_by(f64::total_cmp);
     let q = |p: f64| rtt[((rtt.len() - 1) as f64 * p).round() as usize];
     println!(

@@ -126,7 +126,7 @@ fn group_names_in_the_configuration_resolve() {
     });
     let hello = d
         .client()
-        .call(&eha_daemon::control_plane::Command::Hello)
+        .call(&eha_daemon::control_plane::OperatorCommand::Hello)
         .unwrap();
     // SAFETY: getgid has no preconditions.
     let in_root_group = unsafe { libc::getgid() } == 0;

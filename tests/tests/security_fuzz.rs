@@ -10,8 +10,8 @@ use std::io::Write;
 use std::os::unix::net::UnixStream;
 use std::time::Duration;
 
-use eha_daemon::control_plane::protocol::{self, ErrorKind};
-use eha_daemon::control_plane::{Client, ClientError, Command};
+use eha_daemon::control_plane::protocol::{self, ReplyErrorKind};
+use eha_daemon::control_plane::{Client, ClientError, OperatorCommand};
 use harness::{Daemon, Options, start};
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
@@ -95,7 +95,7 @@ fn random_requests_get_errors_nothing_stalls_and_the_loop_runs() {
             for r in throw(&d, &bytes) {
                 if let Err(e) = &r.result {
                     prop_assert!(!e.message.is_empty());
-                    if e.kind == ErrorKind::Oversized {
+                    if e.kind == ReplyErrorKind::Oversized {
                         prop_assert!(bytes.len() > MAX_REQUEST);
                     }
                     *kinds
@@ -131,15 +131,15 @@ fn random_requests_get_errors_nothing_stalls_and_the_loop_runs() {
     assert_eq!(replies.len(), 1);
     assert_eq!(
         replies[0].result.as_ref().unwrap_err().kind,
-        ErrorKind::Oversized
+        ReplyErrorKind::Oversized
     );
 
     let mut c = d.client();
-    let before = c.call(&Command::Status).unwrap()["heartbeat"]
+    let before = c.call(&OperatorCommand::Status).unwrap()["heartbeat"]
         .as_u64()
         .unwrap();
     d.wait_heartbeat_past(before);
-    let stats = c.call(&Command::Stats).unwrap();
+    let stats = c.call(&OperatorCommand::Stats).unwrap();
     println!("after the fuzz: {stats}");
     drop(held);
     drop(deaf);

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use eha_config::{Config, ReferenceConfig};
-use eha_daemon::control_plane::{Client, ClientError, Command};
+use eha_daemon::control_plane::{Client, ClientError, OperatorCommand};
 
 #[path = "ehactl/plot_file.rs"]
 mod plot_file;
@@ -341,31 +341,33 @@ fn reference(kind: &ReferenceKind) -> Result<ReferenceConfig, Failure> {
 }
 
 /// The protocol request of a verb (`None` for verbs handled here: plot, watch).
-fn command(verb: &Verb) -> Result<Option<Command>, Failure> {
+fn command(verb: &Verb) -> Result<Option<OperatorCommand>, Failure> {
     Ok(Some(match verb {
         // The trips come with the status (`recent_trips`): no request of their own.
-        Verb::Status | Verb::Trips => Command::Status,
-        Verb::Stats => Command::Stats,
-        Verb::Arm => Command::Arm,
-        Verb::Disarm => Command::Disarm,
-        Verb::Estop => Command::Estop,
-        Verb::Reset => Command::Reset,
-        Verb::Shutdown => Command::Shutdown,
-        Verb::Controller(ControllerVerb::List) => Command::ControllerList,
-        Verb::Controller(ControllerVerb::Set { name, gains }) => Command::ControllerSet {
+        Verb::Status | Verb::Trips => OperatorCommand::Status,
+        Verb::Stats => OperatorCommand::Stats,
+        Verb::Arm => OperatorCommand::Arm,
+        Verb::Disarm => OperatorCommand::Disarm,
+        Verb::Estop => OperatorCommand::Estop,
+        Verb::Reset => OperatorCommand::Reset,
+        Verb::Shutdown => OperatorCommand::Shutdown,
+        Verb::Controller(ControllerVerb::List) => OperatorCommand::ControllerList,
+        Verb::Controller(ControllerVerb::Set { name, gains }) => OperatorCommand::ControllerSet {
             name: name.clone(),
             gains: gains
                 .as_ref()
                 .map(|g| absolute("gains file", g, true))
                 .transpose()?,
         },
-        Verb::Reference(ReferenceVerb::Set(kind)) => Command::ReferenceSet {
+        Verb::Reference(ReferenceVerb::Set(kind)) => OperatorCommand::ReferenceSet {
             reference: reference(kind)?,
         },
-        Verb::Reference(ReferenceVerb::Stop) => Command::ReferenceStop,
-        Verb::Gains(GainsVerb::Reload) => Command::GainsReload,
-        Verb::Record(RecordVerb::Start { name }) => Command::RecordStart { path: name.clone() },
-        Verb::Record(RecordVerb::Stop) => Command::RecordStop,
+        Verb::Reference(ReferenceVerb::Stop) => OperatorCommand::ReferenceStop,
+        Verb::Gains(GainsVerb::Reload) => OperatorCommand::GainsReload,
+        Verb::Record(RecordVerb::Start { name }) => {
+            OperatorCommand::RecordStart { path: name.clone() }
+        }
+        Verb::Record(RecordVerb::Stop) => OperatorCommand::RecordStop,
         Verb::Watch { .. } | Verb::Plot { .. } => return Ok(None),
     }))
 }
@@ -429,7 +431,7 @@ fn user_uid(name: &str) -> Option<u32> {
 
 fn watch(cli: &Cli, hz: f64, count: Option<u64>) -> Result<(), Failure> {
     let mut client = connect(cli)?;
-    let cmd = Command::Watch { hz, count };
+    let cmd = OperatorCommand::Watch { hz, count };
     client.send(&cmd).map_err(|e| from_client("watch", e))?;
     let mut n = 0u64;
     if !cli.json {
@@ -480,23 +482,23 @@ fn run(cli: &Cli) -> Result<(), Failure> {
         return Ok(());
     }
     let text = match &cmd {
-        Command::Status => show::status(&value),
-        Command::Stats => show::stats(&value),
-        Command::ControllerList => show::controllers(&value),
-        Command::RecordStart { .. } => format!(
+        OperatorCommand::Status => show::status(&value),
+        OperatorCommand::Stats => show::stats(&value),
+        OperatorCommand::ControllerList => show::controllers(&value),
+        OperatorCommand::RecordStart { .. } => format!(
             "recording to {}",
             value["path"].as_str().unwrap_or("(unknown path)")
         ),
-        Command::RecordStop => show::recording_summary(&value),
-        Command::Arm => "armed".into(),
-        Command::Disarm => "disarmed".into(),
-        Command::Estop => "e-stop latched".into(),
-        Command::Reset => "reset: inactive".into(),
-        Command::ControllerSet { name, .. } => format!("switching to {name}"),
-        Command::ReferenceSet { .. } => "reference set".into(),
-        Command::ReferenceStop => "reference held".into(),
-        Command::GainsReload => "gains reloaded".into(),
-        Command::Shutdown => "shutting down".into(),
+        OperatorCommand::RecordStop => show::recording_summary(&value),
+        OperatorCommand::Arm => "armed".into(),
+        OperatorCommand::Disarm => "disarmed".into(),
+        OperatorCommand::Estop => "e-stop latched".into(),
+        OperatorCommand::Reset => "reset: inactive".into(),
+        OperatorCommand::ControllerSet { name, .. } => format!("switching to {name}"),
+        OperatorCommand::ReferenceSet { .. } => "reference set".into(),
+        OperatorCommand::ReferenceStop => "reference held".into(),
+        OperatorCommand::GainsReload => "gains reloaded".into(),
+        OperatorCommand::Shutdown => "shutting down".into(),
         _ => value.to_string(),
     };
     println!("{text}");

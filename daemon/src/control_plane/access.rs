@@ -6,7 +6,7 @@ use std::os::fd::RawFd;
 
 use serde::{Deserialize, Serialize};
 
-use super::protocol::{Access, Command, ErrorBody, ErrorKind};
+use super::protocol::{Access, ErrorBody, OperatorCommand, ReplyErrorKind};
 
 /// What a client may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -85,7 +85,12 @@ impl Policy {
     }
 
     /// `Ok` when `role` may send `command`; otherwise the refusal, naming the group needed.
-    pub fn check(&self, peer: &Peer, role: Role, command: &Command) -> Result<(), ErrorBody> {
+    pub fn check(
+        &self,
+        peer: &Peer,
+        role: Role,
+        command: &OperatorCommand,
+    ) -> Result<(), ErrorBody> {
         let needed = match command.access() {
             Access::Open => return Ok(()),
             Access::View if role >= Role::Viewer => return Ok(()),
@@ -98,7 +103,7 @@ impl Policy {
             Access::Operate => format!("the operator group {}", self.operator.describe()),
         };
         Err(ErrorBody::new(
-            ErrorKind::NotPermitted,
+            ReplyErrorKind::NotPermitted,
             format!(
                 "not permitted: `{}` needs {needed}; uid {} is in groups {:?}",
                 command.name(),

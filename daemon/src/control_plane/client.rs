@@ -5,7 +5,7 @@ use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use super::protocol::{self, Command, ErrorBody};
+use super::protocol::{self, ErrorBody, OperatorCommand};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
@@ -124,7 +124,7 @@ impl Client {
     }
 
     /// Sends a request; returns its id.
-    pub fn send(&mut self, command: &Command) -> Result<u64, ClientError> {
+    pub fn send(&mut self, command: &OperatorCommand) -> Result<u64, ClientError> {
         let id = self.next_id;
         self.next_id += 1;
         let line = protocol::request_line(Some(id), command);
@@ -196,7 +196,7 @@ impl Client {
     }
 
     /// One request, one reply.
-    pub fn call(&mut self, command: &Command) -> Result<serde_json::Value, ClientError> {
+    pub fn call(&mut self, command: &OperatorCommand) -> Result<serde_json::Value, ClientError> {
         let id = self.send(command)?;
         let (got, value) = self.read_reply()?;
         if got.is_some_and(|g| g != id) {
@@ -211,7 +211,7 @@ impl Client {
     /// A typed call.
     pub fn call_as<T: serde::de::DeserializeOwned>(
         &mut self,
-        command: &Command,
+        command: &OperatorCommand,
     ) -> Result<T, ClientError> {
         let value = self.call(command)?;
         serde_json::from_value(value).map_err(|e| ClientError::Protocol {

@@ -10,7 +10,7 @@ use std::sync::mpsc;
 
 use tokio::sync::oneshot;
 
-use super::protocol::{ErrorBody, ErrorKind};
+use super::protocol::{ErrorBody, ReplyErrorKind};
 
 type Job = Box<dyn FnOnce() + Send>;
 
@@ -45,7 +45,7 @@ impl Lane {
         }));
         let internal = || {
             ErrorBody::new(
-                ErrorKind::Internal,
+                ReplyErrorKind::Internal,
                 "the daemon failed answering this request (logged); it was not carried out",
             )
         };

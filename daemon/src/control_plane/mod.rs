@@ -13,8 +13,8 @@ mod strict_json;
 
 pub use access::{Peer, Policy, Role};
 pub use client::{Client, ClientError};
-pub use protocol::{Command, ErrorBody, ErrorKind};
-pub use server::{BoundSocket, ControlPlane, ServeError, bind, serve};
+pub use protocol::{ErrorBody, OperatorCommand, ReplyErrorKind};
+pub use server::{BoundSocket, ControlPlane, ControlPlaneError, bind, serve};
 
 #[cfg(test)]
 mod fake;

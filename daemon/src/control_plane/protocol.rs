@@ -40,7 +40,7 @@
 //! # Replies
 //! Success: `{"v":1,"id":7,"ok":...}`. Failure:
 //! `{"v":1,"id":7,"error":{"kind":"...","message":"..."}}`, where `kind` is one of
-//! [`ErrorKind`] and bad parameters also carry `field`, `value` and `expected`. `id` is
+//! [`ReplyErrorKind`] and bad parameters also carry `field`, `value` and `expected`. `id` is
 //! omitted when the request had none (or could not be read).
 //!
 //! A line longer than `[control] max_request_bytes` gets an `oversized` error and the server
@@ -58,7 +58,7 @@ use crate::service::api::{PROTOCOL_VERSION, Refusal};
 /// A request's command and parameters (the `cmd` field selects the variant).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "cmd", rename_all = "snake_case", deny_unknown_fields)]
-pub enum Command {
+pub enum OperatorCommand {
     Hello,
     Status,
     Stats,
@@ -136,26 +136,26 @@ pub enum Access {
     Operate,
 }
 
-impl Command {
+impl OperatorCommand {
     /// The `cmd` string of this command.
     pub fn name(&self) -> &'static str {
         match self {
-            Command::Hello => "hello",
-            Command::Status => "status",
-            Command::Stats => "stats",
-            Command::ControllerList => "controller_list",
-            Command::Watch { .. } => "watch",
-            Command::Arm => "arm",
-            Command::Disarm => "disarm",
-            Command::Estop => "estop",
-            Command::Reset => "reset",
-            Command::ControllerSet { .. } => "controller_set",
-            Command::ReferenceSet { .. } => "reference_set",
-            Command::ReferenceStop => "reference_stop",
-            Command::GainsReload => "gains_reload",
-            Command::RecordStart { .. } => "record_start",
-            Command::RecordStop => "record_stop",
-            Command::Shutdown => "shutdown",
+            OperatorCommand::Hello => "hello",
+            OperatorCommand::Status => "status",
+            OperatorCommand::Stats => "stats",
+            OperatorCommand::ControllerList => "controller_list",
+            OperatorCommand::Watch { .. } => "watch",
+            OperatorCommand::Arm => "arm",
+            OperatorCommand::Disarm => "disarm",
+            OperatorCommand::Estop => "estop",
+            OperatorCommand::Reset => "reset",
+            OperatorCommand::ControllerSet { .. } => "controller_set",
+            OperatorCommand::ReferenceSet { .. } => "reference_set",
+            OperatorCommand::ReferenceStop => "reference_stop",
+            OperatorCommand::GainsReload => "gains_reload",
+            OperatorCommand::RecordStart { .. } => "record_start",
+            OperatorCommand::RecordStop => "record_stop",
+            OperatorCommand::Shutdown => "shutdown",
         }
     }
 
@@ -173,10 +173,11 @@ impl Command {
 
     pub fn access(&self) -> Access {
         match self {
-            Command::Hello => Access::Open,
-            Command::Status | Command::Stats | Command::ControllerList | Command::Watch { .. } => {
-                Access::View
-            }
+            OperatorCommand::Hello => Access::Open,
+            OperatorCommand::Status
+            | OperatorCommand::Stats
+            | OperatorCommand::ControllerList
+            | OperatorCommand::Watch { .. } => Access::View,
             _ => Access::Operate,
         }
     }
@@ -184,7 +185,7 @@ impl Command {
     /// Checks the parameters serde cannot (ranges, absolute paths).
     fn check(&self) -> Result<(), ErrorBody> {
         match self {
-            Command::Watch { hz, count } => {
+            OperatorCommand::Watch { hz, count } => {
                 if !(hz.is_finite() && *hz > 0.0 && *hz <= MAX_WATCH_HZ) {
                     return Err(ErrorBody::bad_field(
                         "hz",
@@ -196,13 +197,13 @@ impl Command {
                     return Err(ErrorBody::bad_field("count", 0, "at least 1"));
                 }
             }
-            Command::ControllerSet { name, gains } => {
+            OperatorCommand::ControllerSet { name, gains } => {
                 if name.is_empty() {
                     return Err(ErrorBody::bad_field("name", "\"\"", "a controller name"));
                 }
                 absolute("gains", gains.as_ref())?;
             }
-            Command::RecordStart { path: Some(name) } => {
+            OperatorCommand::RecordStart { path: Some(name) } => {
                 crate::recording::name::csv_file_name(name)
                     .map_err(|rule| ErrorBody::bad_field("name", format!("{name:?}"), rule))?;
             }
@@ -226,15 +227,15 @@ fn absolute(field: &str, path: Option<&PathBuf>) -> Result<(), ErrorBody> {
 
 /// A parsed request line.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Request {
+pub struct OperatorRequest {
     pub id: Option<u64>,
-    pub command: Command,
+    pub command: OperatorCommand,
 }
 
 /// The kinds of error a reply can carry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum ErrorKind {
+pub enum ReplyErrorKind {
     /// Not JSON, or not an object.
     Malformed,
     /// `v` missing or not 1.
@@ -264,7 +265,7 @@ pub enum ErrorKind {
 /// The `error` of a reply.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ErrorBody {
-    pub kind: ErrorKind,
+    pub kind: ReplyErrorKind,
     pub message: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub field: Option<String>,
@@ -283,7 +284,7 @@ impl std::fmt::Display for ErrorBody {
 impl std::error::Error for ErrorBody {}
 
 impl ErrorBody {
-    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+    pub fn new(kind: ReplyErrorKind, message: impl Into<String>) -> Self {
         ErrorBody {
             kind,
             message: message.into(),
@@ -301,7 +302,7 @@ impl ErrorBody {
     ) -> Self {
         let (value, expected) = (value.to_string(), expected.into());
         ErrorBody {
-            kind: ErrorKind::BadRequest,
+            kind: ReplyErrorKind::BadRequest,
             message: format!("`{field}` = {value}: expected {expected}"),
             field: Some(field.to_string()),
             value: Some(value),
@@ -309,7 +310,7 @@ impl ErrorBody {
         }
     }
 
-    fn with_field(kind: ErrorKind, field: &str, value: String, expected: String) -> Self {
+    fn with_field(kind: ReplyErrorKind, field: &str, value: String, expected: String) -> Self {
         ErrorBody {
             kind,
             ..Self::bad_field(field, value, expected)
@@ -321,21 +322,21 @@ impl From<Refusal> for ErrorBody {
     fn from(r: Refusal) -> Self {
         let message = r.to_string();
         match r {
-            Refusal::NotPermitted(_) => ErrorBody::new(ErrorKind::NotPermitted, message),
-            Refusal::WrongState { .. } => ErrorBody::new(ErrorKind::WrongState, message),
+            Refusal::NotPermitted(_) => ErrorBody::new(ReplyErrorKind::NotPermitted, message),
+            Refusal::WrongState { .. } => ErrorBody::new(ReplyErrorKind::WrongState, message),
             Refusal::BadRequest {
                 field,
                 value,
                 expected,
             } => ErrorBody {
-                kind: ErrorKind::BadRequest,
+                kind: ReplyErrorKind::BadRequest,
                 message,
                 field: Some(field),
                 value: Some(value),
                 expected: Some(expected),
             },
-            Refusal::Failed(_) => ErrorBody::new(ErrorKind::Failed, message),
-            Refusal::LoopGone => ErrorBody::new(ErrorKind::LoopGone, message),
+            Refusal::Failed(_) => ErrorBody::new(ReplyErrorKind::Failed, message),
+            Refusal::LoopGone => ErrorBody::new(ReplyErrorKind::LoopGone, message),
         }
     }
 }
@@ -354,12 +355,12 @@ fn quote(value: &serde_json::Value) -> String {
 
 /// Parses one request line (without its newline). On error, the id is returned when it
 /// could be read, so that the error reply carries it.
-pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
+pub fn parse_request(line: &[u8]) -> Result<OperatorRequest, (Option<u64>, ErrorBody)> {
     let value: serde_json::Value = super::strict_json::from_slice(line).map_err(|e| {
         (
             None,
             ErrorBody::new(
-                ErrorKind::Malformed,
+                ReplyErrorKind::Malformed,
                 format!("not a JSON request line: {e}"),
             ),
         )
@@ -368,7 +369,7 @@ pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
         return Err((
             None,
             ErrorBody::new(
-                ErrorKind::Malformed,
+                ReplyErrorKind::Malformed,
                 format!(
                     "a request is a JSON object like {{\"v\":1,\"cmd\":\"status\"}}, got {}",
                     quote(&value)
@@ -394,7 +395,7 @@ pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
         other => {
             let shown = other.as_ref().map_or("missing".to_string(), quote);
             return Err(fail(ErrorBody::with_field(
-                ErrorKind::BadVersion,
+                ReplyErrorKind::BadVersion,
                 "v",
                 shown,
                 format!("{PROTOCOL_VERSION} (the protocol version this daemon speaks)"),
@@ -406,7 +407,7 @@ pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
         other => {
             let shown = other.map_or("missing".to_string(), quote);
             return Err(fail(ErrorBody::with_field(
-                ErrorKind::UnknownCommand,
+                ReplyErrorKind::UnknownCommand,
                 "cmd",
                 shown,
                 format!("one of {}", COMMANDS.join(", ")),
@@ -418,7 +419,7 @@ pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
         .and_then(|c| c.as_str())
         .unwrap_or_default()
         .to_string();
-    let known = Command::parameters(&cmd_name);
+    let known = OperatorCommand::parameters(&cmd_name);
     if let Some(extra) = map
         .keys()
         .find(|k| *k != "cmd" && !known.contains(&k.as_str()))
@@ -434,19 +435,20 @@ pub fn parse_request(line: &[u8]) -> Result<Request, (Option<u64>, ErrorBody)> {
             expected,
         )));
     }
-    let command: Command = serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| {
-        fail(ErrorBody::new(
-            ErrorKind::BadRequest,
-            format!("`{cmd_name}` request: {e}"),
-        ))
-    })?;
+    let command: OperatorCommand =
+        serde_json::from_value(serde_json::Value::Object(map)).map_err(|e| {
+            fail(ErrorBody::new(
+                ReplyErrorKind::BadRequest,
+                format!("`{cmd_name}` request: {e}"),
+            ))
+        })?;
     command.check().map_err(fail)?;
-    Ok(Request { id, command })
+    Ok(OperatorRequest { id, command })
 }
 
 /// Serialises a request line (with its newline), as a client sends it.
-pub fn request_line(id: Option<u64>, command: &Command) -> String {
-    let mut value = serde_json::to_value(command).expect("a Command always serialises");
+pub fn request_line(id: Option<u64>, command: &OperatorCommand) -> String {
+    let mut value = serde_json::to_value(command).expect("a OperatorCommand always serialises");
     if let serde_json::Value::Object(map) = &mut value {
         map.insert("v".into(), PROTOCOL_VERSION.into());
         if let Some(id) = id {
@@ -489,7 +491,10 @@ pub fn ok_line<T: Serialize>(id: Option<u64>, ok: &T) -> String {
         // Only a map with non-string keys fails; none of the API's types has one.
         Err(e) => error_line(
             id,
-            &ErrorBody::new(ErrorKind::Internal, format!("cannot encode the reply: {e}")),
+            &ErrorBody::new(
+                ReplyErrorKind::Internal,
+                format!("cannot encode the reply: {e}"),
+            ),
         ),
     }
 }

@@ -21,7 +21,8 @@ use super::access::{self, Peer, Policy, Role};
 use super::lanes::Lane;
 use super::limits::{Holder, Slots};
 use super::protocol::{
-    self, Command, Done, ErrorBody, ErrorKind, EstopDone, Hello, RecordStarted, parse_request,
+    self, Done, ErrorBody, EstopDone, Hello, OperatorCommand, RecordStarted, ReplyErrorKind,
+    parse_request,
 };
 use crate::service::api::{PROTOCOL_VERSION, ServiceApi};
 
@@ -36,7 +37,7 @@ const MAX_BLOCKING_THREADS: usize = 8;
 
 /// Why the control plane could not start.
 #[derive(Debug, thiserror::Error)]
-pub enum ServeError {
+pub enum ControlPlaneError {
     #[error("cannot create the socket directory {path}: {source}")]
     Dir {
         path: String,
@@ -109,7 +110,7 @@ impl Drop for ControlPlane {
 pub fn serve(
     api: Arc<dyn ServiceApi>,
     cfg: &eha_config::ControlConfig,
-) -> Result<ControlPlane, ServeError> {
+) -> Result<ControlPlane, ControlPlaneError> {
     bind(cfg)?.serve(api)
 }
 
@@ -132,11 +133,11 @@ pub struct BoundSocket {
 /// (mode 0666): access is decided per request from the peer's kernel credentials, so that a
 /// client outside the groups gets a refusal naming the group it needs rather than EACCES.
 /// Restrict who can reach it with the mode of its directory.
-pub fn bind(cfg: &eha_config::ControlConfig) -> Result<BoundSocket, ServeError> {
+pub fn bind(cfg: &eha_config::ControlConfig) -> Result<BoundSocket, ControlPlaneError> {
     let path = PathBuf::from(&cfg.socket);
     let listener = bind_path(&path)?;
     let shown = path.display().to_string();
-    let bind_err = |source| ServeError::Bind {
+    let bind_err = |source| ControlPlaneError::Bind {
         path: shown.clone(),
         source,
     };
@@ -184,7 +185,7 @@ impl BoundSocket {
     }
 
     /// Starts serving `api` on its own thread.
-    pub fn serve(mut self, api: Arc<dyn ServiceApi>) -> Result<ControlPlane, ServeError> {
+    pub fn serve(mut self, api: Arc<dyn ServiceApi>) -> Result<ControlPlane, ControlPlaneError> {
         let policy = self.policy.clone();
         for (what, group) in [("operator", &policy.operator), ("viewer", &policy.viewer)] {
             if group.gid.is_none() {
@@ -199,7 +200,7 @@ impl BoundSocket {
             .max_blocking_threads(MAX_BLOCKING_THREADS)
             .thread_name("eha-control-plane")
             .build()
-            .map_err(ServeError::Runtime)?;
+            .map_err(ControlPlaneError::Runtime)?;
         let (stop_tx, stop_rx) = watch::channel(false);
         let ctx = Arc::new(Ctx {
             api,
@@ -210,8 +211,8 @@ impl BoundSocket {
             slots: Mutex::new(Slots::default()),
             // SAFETY: geteuid has no preconditions.
             own_uid: unsafe { libc::geteuid() },
-            reads: Lane::spawn("eha-control-read").map_err(ServeError::Runtime)?,
-            safe: Lane::spawn("eha-control-safe").map_err(ServeError::Runtime)?,
+            reads: Lane::spawn("eha-control-read").map_err(ControlPlaneError::Runtime)?,
+            safe: Lane::spawn("eha-control-safe").map_err(ControlPlaneError::Runtime)?,
         });
         let Some(listener) = self.listener.take() else {
             unreachable!("a BoundSocket is served at most once (serve takes it by value)");
@@ -227,7 +228,7 @@ impl BoundSocket {
             Ok(t) => t,
             Err(e) => {
                 remove_ours(&self.path, self.ident);
-                return Err(ServeError::Runtime(e));
+                return Err(ControlPlaneError::Runtime(e));
             }
         };
         tracing::info!(
@@ -246,44 +247,44 @@ impl BoundSocket {
     }
 }
 
-fn bind_path(path: &Path) -> Result<std::os::unix::net::UnixListener, ServeError> {
+fn bind_path(path: &Path) -> Result<std::os::unix::net::UnixListener, ControlPlaneError> {
     let shown = path.display().to_string();
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
     {
-        std::fs::create_dir_all(dir).map_err(|source| ServeError::Dir {
+        std::fs::create_dir_all(dir).map_err(|source| ControlPlaneError::Dir {
             path: dir.display().to_string(),
             source,
         })?;
     }
     match std::fs::symlink_metadata(path) {
         Ok(meta) if !meta.file_type().is_socket() => {
-            return Err(ServeError::NotSocket { path: shown });
+            return Err(ControlPlaneError::NotSocket { path: shown });
         }
         Ok(_) => match std::os::unix::net::UnixStream::connect(path) {
-            Ok(_) => return Err(ServeError::InUse { path: shown }),
+            Ok(_) => return Err(ControlPlaneError::InUse { path: shown }),
             // Nobody answers: a socket left by a daemon that did not stop cleanly.
-            Err(_) => std::fs::remove_file(path).map_err(|source| ServeError::Stale {
+            Err(_) => std::fs::remove_file(path).map_err(|source| ControlPlaneError::Stale {
                 path: shown.clone(),
                 source,
             })?,
         },
         Err(e) if e.kind() == io::ErrorKind::NotFound => {}
         Err(source) => {
-            return Err(ServeError::Bind {
+            return Err(ControlPlaneError::Bind {
                 path: shown,
                 source,
             });
         }
     }
     let listener =
-        std::os::unix::net::UnixListener::bind(path).map_err(|source| ServeError::Bind {
+        std::os::unix::net::UnixListener::bind(path).map_err(|source| ControlPlaneError::Bind {
             path: shown.clone(),
             source,
         })?;
     listener
         .set_nonblocking(true)
-        .map_err(|source| ServeError::Bind {
+        .map_err(|source| ControlPlaneError::Bind {
             path: shown,
             source,
         })?;
@@ -466,7 +467,10 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
     let _slot = match ctx.take_slot(peer.uid, role) {
         Ok(slot) => slot,
         Err(why) => {
-            let busy = ErrorBody::new(ErrorKind::Busy, format!("busy: {why}; try again later"));
+            let busy = ErrorBody::new(
+                ReplyErrorKind::Busy,
+                format!("busy: {why}; try again later"),
+            );
             let _ = send(&mut wr, &protocol::error_line(None, &busy)).await;
             return;
         }
@@ -483,7 +487,7 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
                 },
                 () = tokio::time::sleep(ctx.idle_timeout) => {
                     let e = ErrorBody::new(
-                        ErrorKind::Timeout,
+                        ReplyErrorKind::Timeout,
                         format!(
                             "no request for {} s (idle_timeout_s); closing the connection",
                             ctx.idle_timeout.as_secs()
@@ -499,7 +503,7 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
             Line::Eof => return,
             Line::Oversized => {
                 let e = ErrorBody::new(
-                    ErrorKind::Oversized,
+                    ReplyErrorKind::Oversized,
                     format!(
                         "request line longer than {} bytes (max_request_bytes); closing the connection",
                         ctx.max_request
@@ -510,7 +514,7 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
             }
             Line::TimedOut => {
                 let e = ErrorBody::new(
-                    ErrorKind::Timeout,
+                    ReplyErrorKind::Timeout,
                     format!(
                         "request line not completed within {:?}; closing the connection",
                         ctx.line_timeout
@@ -541,13 +545,13 @@ async fn connection(stream: UnixStream, ctx: Arc<Ctx>, mut stop: watch::Receiver
             continue;
         }
         match request.command {
-            Command::Watch { hz, count } => {
+            OperatorCommand::Watch { hz, count } => {
                 match watch_status(&ctx, &mut wr, &mut lines, &mut stop, id, hz, count).await {
                     Ok(next) => pending = next,
                     Err(_) => return,
                 }
             }
-            Command::Shutdown => {
+            OperatorCommand::Shutdown => {
                 // Answer first: the daemon may be gone before the call returns.
                 let _ = send(&mut wr, &protocol::ok_line(id, &Done {})).await;
                 let _ = wr.shutdown().await;
@@ -578,7 +582,7 @@ async fn call<T: Send + 'static>(
         .map_err(|e| {
             tracing::error!("control plane: the service panicked answering a request: {e}");
             ErrorBody::new(
-                ErrorKind::Internal,
+                ReplyErrorKind::Internal,
                 "the daemon failed answering this request (logged); it was not carried out",
             )
         })
@@ -614,9 +618,15 @@ fn done<T>(r: Result<Result<T, crate::service::api::Refusal>, ErrorBody>) -> Res
     r?.map_err(ErrorBody::from)
 }
 
-async fn execute(ctx: &Ctx, peer: &Peer, role: Role, id: Option<u64>, command: Command) -> String {
+async fn execute(
+    ctx: &Ctx,
+    peer: &Peer,
+    role: Role,
+    id: Option<u64>,
+    command: OperatorCommand,
+) -> String {
     match command {
-        Command::Hello => reply(
+        OperatorCommand::Hello => reply(
             id,
             Ok(Hello {
                 protocol: PROTOCOL_VERSION,
@@ -626,12 +636,14 @@ async fn execute(ctx: &Ctx, peer: &Peer, role: Role, id: Option<u64>, command: C
                 role,
             }),
         ),
-        Command::Status => reply(id, read(ctx, |a| a.status()).await),
-        Command::Stats => reply(id, read(ctx, |a| a.stats()).await),
-        Command::ControllerList => reply(id, read(ctx, |a| a.controllers()).await),
-        Command::Arm => reply(id, done(call(ctx, |a| a.arm()).await).map(|()| Done {})),
-        Command::Disarm => reply(id, done(safe(ctx, |a| a.disarm()).await).map(|()| Done {})),
-        Command::Estop => {
+        OperatorCommand::Status => reply(id, read(ctx, |a| a.status()).await),
+        OperatorCommand::Stats => reply(id, read(ctx, |a| a.stats()).await),
+        OperatorCommand::ControllerList => reply(id, read(ctx, |a| a.controllers()).await),
+        OperatorCommand::Arm => reply(id, done(call(ctx, |a| a.arm()).await).map(|()| Done {})),
+        OperatorCommand::Disarm => {
+            reply(id, done(safe(ctx, |a| a.disarm()).await).map(|()| Done {}))
+        }
+        OperatorCommand::Estop => {
             // Handed to the loop here, on arrival (two atomic operations, nothing to wait
             // for), then stamped: the loop carries it out within two periods of the stamp.
             let ticket = match ctx.api.estop_begin() {
@@ -645,34 +657,34 @@ async fn execute(ctx: &Ctx, peer: &Peer, role: Role, id: Option<u64>, command: C
                     .map(|()| EstopDone { requested_at_tick }),
             )
         }
-        Command::Reset => reply(id, done(call(ctx, |a| a.reset()).await).map(|()| Done {})),
-        Command::ControllerSet { name, gains } => reply(
+        OperatorCommand::Reset => reply(id, done(call(ctx, |a| a.reset()).await).map(|()| Done {})),
+        OperatorCommand::ControllerSet { name, gains } => reply(
             id,
             done(call(ctx, move |a| a.set_controller(&name, gains.as_deref())).await)
                 .map(|()| Done {}),
         ),
-        Command::ReferenceSet { reference } => reply(
+        OperatorCommand::ReferenceSet { reference } => reply(
             id,
             done(call(ctx, move |a| a.set_reference(reference)).await).map(|()| Done {}),
         ),
-        Command::ReferenceStop => reply(
+        OperatorCommand::ReferenceStop => reply(
             id,
             done(call(ctx, |a| a.stop_reference()).await).map(|()| Done {}),
         ),
-        Command::GainsReload => reply(
+        OperatorCommand::GainsReload => reply(
             id,
             done(call(ctx, |a| a.reload_gains()).await).map(|()| Done {}),
         ),
-        Command::RecordStart { path } => reply(
+        OperatorCommand::RecordStart { path } => reply(
             id,
             done(call(ctx, move |a| a.record_start(path.as_deref())).await)
                 .map(|path| RecordStarted { path }),
         ),
-        Command::RecordStop => reply(id, done(call(ctx, |a| a.record_stop()).await)),
+        OperatorCommand::RecordStop => reply(id, done(call(ctx, |a| a.record_stop()).await)),
         // Handled by the connection (they stream or end it).
-        Command::Watch { .. } | Command::Shutdown => protocol::error_line(
+        OperatorCommand::Watch { .. } | OperatorCommand::Shutdown => protocol::error_line(
             id,
-            &ErrorBody::new(ErrorKind::Internal, "not a single-reply request"),
+            &ErrorBody::new(ReplyErrorKind::Internal, "not a single-reply request"),
         ),
     }
 }

@@ -16,37 +16,37 @@ use super::fake::Fake;
 use super::protocol::*;
 use super::{Client, ClientError, serve};
 
-fn every_command() -> Vec<Command> {
+fn every_command() -> Vec<OperatorCommand> {
     vec![
-        Command::Hello,
-        Command::Status,
-        Command::Stats,
-        Command::ControllerList,
-        Command::Watch {
+        OperatorCommand::Hello,
+        OperatorCommand::Status,
+        OperatorCommand::Stats,
+        OperatorCommand::ControllerList,
+        OperatorCommand::Watch {
             hz: 50.0,
             count: Some(3),
         },
-        Command::Arm,
-        Command::Disarm,
-        Command::Estop,
-        Command::Reset,
-        Command::ControllerSet {
+        OperatorCommand::Arm,
+        OperatorCommand::Disarm,
+        OperatorCommand::Estop,
+        OperatorCommand::Reset,
+        OperatorCommand::ControllerSet {
             name: "rsmc".into(),
             gains: Some("/etc/eha/rsmc.toml".into()),
         },
-        Command::ReferenceSet {
+        OperatorCommand::ReferenceSet {
             reference: ReferenceConfig::QuasiStep {
                 steps: vec![[0.5, 0.01], [2.0, 0.0]],
                 ramp: 0.2,
             },
         },
-        Command::ReferenceStop,
-        Command::GainsReload,
-        Command::RecordStart {
+        OperatorCommand::ReferenceStop,
+        OperatorCommand::GainsReload,
+        OperatorCommand::RecordStart {
             path: Some("r.csv".into()),
         },
-        Command::RecordStop,
-        Command::Shutdown,
+        OperatorCommand::RecordStop,
+        OperatorCommand::Shutdown,
     ]
 }
 
@@ -67,12 +67,12 @@ fn every_command_round_trips_and_is_listed() {
 #[test]
 fn the_wire_format_is_the_documented_one() {
     let r = parse_request(br#"{"v":1,"id":7,"cmd":"arm"}"#).unwrap();
-    assert_eq!((r.id, r.command), (Some(7), Command::Arm));
+    assert_eq!((r.id, r.command), (Some(7), OperatorCommand::Arm));
     let r = parse_request(br#"{"v":1,"cmd":"controller_set","name":"rsmc","gains":"/g.toml"}"#)
         .unwrap();
     assert_eq!(
         r.command,
-        Command::ControllerSet {
+        OperatorCommand::ControllerSet {
             name: "rsmc".into(),
             gains: Some("/g.toml".into())
         }
@@ -82,20 +82,20 @@ fn the_wire_format_is_the_documented_one() {
             .unwrap();
     assert_eq!(
         r.command,
-        Command::ReferenceSet {
+        OperatorCommand::ReferenceSet {
             reference: ReferenceConfig::D4 { scale: 0.2 }
         }
     );
     let r = parse_request(br#"{"v":1,"cmd":"watch"}"#).unwrap();
     assert_eq!(
         r.command,
-        Command::Watch {
+        OperatorCommand::Watch {
             hz: 10.0,
             count: None
         }
     );
     assert_eq!(ok_line(Some(7), &Done {}), "{\"v\":1,\"id\":7,\"ok\":{}}\n");
-    let e = ErrorBody::new(ErrorKind::Busy, "x");
+    let e = ErrorBody::new(ReplyErrorKind::Busy, "x");
     assert_eq!(
         error_line(None, &e),
         "{\"v\":1,\"error\":{\"kind\":\"busy\",\"message\":\"x\"}}\n"
@@ -109,7 +109,7 @@ fn err_of(line: &str) -> (Option<u64>, ErrorBody) {
 #[test]
 fn bad_requests_name_the_field_the_value_and_what_is_accepted() {
     let (_, e) = err_of("{\"v\":1,");
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
     assert!(
         e.message.contains("not a JSON request line"),
         "{}",
@@ -117,33 +117,33 @@ fn bad_requests_name_the_field_the_value_and_what_is_accepted() {
     );
 
     let (_, e) = err_of("[1,2]");
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
     assert!(e.message.contains("JSON object"), "{}", e.message);
 
     let (id, e) = err_of(r#"{"id":3,"cmd":"status"}"#);
-    assert_eq!((id, e.kind), (Some(3), ErrorKind::BadVersion));
+    assert_eq!((id, e.kind), (Some(3), ReplyErrorKind::BadVersion));
     assert_eq!(e.field.as_deref(), Some("v"));
     assert_eq!(e.value.as_deref(), Some("missing"));
 
     let (_, e) = err_of(r#"{"v":2,"cmd":"status"}"#);
-    assert_eq!(e.kind, ErrorKind::BadVersion);
+    assert_eq!(e.kind, ReplyErrorKind::BadVersion);
     assert!(e.message.contains("`v` = 2: expected 1"), "{}", e.message);
 
     let (id, e) = err_of(r#"{"v":1,"id":9,"cmd":"fly"}"#);
-    assert_eq!((id, e.kind), (Some(9), ErrorKind::UnknownCommand));
+    assert_eq!((id, e.kind), (Some(9), ReplyErrorKind::UnknownCommand));
     assert_eq!(e.value.as_deref(), Some("\"fly\""));
     assert!(e.expected.as_deref().unwrap().contains("controller_set"));
 
     let (_, e) = err_of(r#"{"v":1}"#);
-    assert_eq!(e.kind, ErrorKind::UnknownCommand);
+    assert_eq!(e.kind, ReplyErrorKind::UnknownCommand);
     assert_eq!(e.value.as_deref(), Some("missing"));
 
     let (_, e) = err_of(r#"{"v":1,"cmd":"controller_set"}"#);
-    assert_eq!(e.kind, ErrorKind::BadRequest);
+    assert_eq!(e.kind, ReplyErrorKind::BadRequest);
     assert!(e.message.contains("missing field `name`"), "{}", e.message);
 
     let (_, e) = err_of(r#"{"v":1,"cmd":"arm","force":true}"#);
-    assert_eq!(e.kind, ErrorKind::BadRequest);
+    assert_eq!(e.kind, ReplyErrorKind::BadRequest);
     assert_eq!(e.field.as_deref(), Some("force"));
     assert!(
         e.message.contains("no parameters for `arm`"),
@@ -180,7 +180,7 @@ fn bad_requests_name_the_field_the_value_and_what_is_accepted() {
     assert_eq!(e.field.as_deref(), Some("gains"));
 
     let (_, e) = err_of(r#"{"v":1,"cmd":"reference_set","reference":{"kind":"square"}}"#);
-    assert_eq!(e.kind, ErrorKind::BadRequest);
+    assert_eq!(e.kind, ReplyErrorKind::BadRequest);
     assert!(e.message.contains("square"), "{}", e.message);
 
     let (_, e) = err_of(r#"{"v":1,"id":-1,"cmd":"status"}"#);
@@ -195,18 +195,21 @@ fn refusals_keep_their_kind_and_fields() {
         value: "7".into(),
         expected: "(0, 1]".into(),
     });
-    assert_eq!(e.kind, ErrorKind::BadRequest);
+    assert_eq!(e.kind, ReplyErrorKind::BadRequest);
     assert_eq!(e.field.as_deref(), Some("reference.scale"));
     assert_eq!(
         ErrorBody::from(Refusal::NotPermitted("x".into())).kind,
-        ErrorKind::NotPermitted
+        ReplyErrorKind::NotPermitted
     );
-    assert_eq!(ErrorBody::from(Refusal::LoopGone).kind, ErrorKind::LoopGone);
+    assert_eq!(
+        ErrorBody::from(Refusal::LoopGone).kind,
+        ReplyErrorKind::LoopGone
+    );
     let w = ErrorBody::from(Refusal::WrongState {
         state: "fault".into(),
         reason: "reset first".into(),
     });
-    assert_eq!(w.kind, ErrorKind::WrongState);
+    assert_eq!(w.kind, ReplyErrorKind::WrongState);
     assert!(w.message.contains("fault") && w.message.contains("reset first"));
 }
 
@@ -268,7 +271,7 @@ proptest! {
             }
             Err((_, e)) => {
                 prop_assert!(!e.message.is_empty());
-                if e.kind == ErrorKind::UnknownCommand {
+                if e.kind == ReplyErrorKind::UnknownCommand {
                     prop_assert!(!COMMANDS.contains(&cmd.as_str()));
                 }
             }
@@ -317,12 +320,12 @@ fn viewers_read_and_only_operators_move_the_rig() {
             Access::View => {
                 assert!(as_viewer.is_ok(), "{}", c.name());
                 let e = as_nobody.unwrap_err();
-                assert_eq!(e.kind, ErrorKind::NotPermitted);
+                assert_eq!(e.kind, ReplyErrorKind::NotPermitted);
                 assert!(e.message.contains("viewer group gid 5002"), "{}", e.message);
             }
             Access::Operate => {
                 let e = as_viewer.unwrap_err();
-                assert_eq!(e.kind, ErrorKind::NotPermitted);
+                assert_eq!(e.kind, ReplyErrorKind::NotPermitted);
                 assert!(
                     e.message.contains("operator group gid 5001"),
                     "{}",
@@ -341,11 +344,11 @@ fn viewers_read_and_only_operators_move_the_rig() {
     for c in every_command() {
         let reads = matches!(
             c,
-            Command::Hello
-                | Command::Status
-                | Command::Stats
-                | Command::ControllerList
-                | Command::Watch { .. }
+            OperatorCommand::Hello
+                | OperatorCommand::Status
+                | OperatorCommand::Stats
+                | OperatorCommand::ControllerList
+                | OperatorCommand::Watch { .. }
         );
         assert_eq!(c.access() == Access::Operate, !reads, "{}", c.name());
     }
@@ -364,7 +367,7 @@ fn group_names_resolve_through_the_group_database() {
     // A group missing from the host grants nothing, and the refusal says so.
     assert_eq!(p.role(&peer(1000, &[1000])), Role::None);
     let e = p
-        .check(&peer(1000, &[1000]), Role::None, &Command::Arm)
+        .check(&peer(1000, &[1000]), Role::None, &OperatorCommand::Arm)
         .unwrap_err();
     assert!(
         e.message.contains("no such group on this host"),
@@ -420,31 +423,31 @@ fn is_root() -> bool {
 fn requests_reach_the_service_and_replies_come_back_in_order() {
     let h = harness(4096);
     let mut c = h.client();
-    let hello: Hello = c.call_as(&Command::Hello).unwrap();
+    let hello: Hello = c.call_as(&OperatorCommand::Hello).unwrap();
     assert_eq!(hello.protocol, 1);
     // SAFETY: getuid has no preconditions.
     assert_eq!(hello.uid, unsafe { libc::getuid() });
-    let status: crate::service::api::Status = c.call_as(&Command::Status).unwrap();
+    let status: crate::service::api::Status = c.call_as(&OperatorCommand::Status).unwrap();
     assert_eq!(status.controller, "hinf_pi_ff");
     if !is_root() {
         // Outside the (missing) groups: a refusal, and the connection stays usable.
-        let Err(ClientError::Refused(e)) = c.call(&Command::Arm) else {
+        let Err(ClientError::Refused(e)) = c.call(&OperatorCommand::Arm) else {
             panic!("arm accepted without the operator group")
         };
-        assert_eq!(e.kind, ErrorKind::NotPermitted);
+        assert_eq!(e.kind, ReplyErrorKind::NotPermitted);
         return;
     }
-    c.call(&Command::Arm).unwrap();
-    let Err(ClientError::Refused(e)) = c.call(&Command::Arm) else {
+    c.call(&OperatorCommand::Arm).unwrap();
+    let Err(ClientError::Refused(e)) = c.call(&OperatorCommand::Arm) else {
         panic!("second arm accepted")
     };
-    assert_eq!(e.kind, ErrorKind::WrongState);
-    c.call(&Command::ControllerSet {
+    assert_eq!(e.kind, ReplyErrorKind::WrongState);
+    c.call(&OperatorCommand::ControllerSet {
         name: "rsmc".into(),
         gains: None,
     })
     .unwrap();
-    let Err(ClientError::Refused(e)) = c.call(&Command::ControllerSet {
+    let Err(ClientError::Refused(e)) = c.call(&OperatorCommand::ControllerSet {
         name: "nope".into(),
         gains: None,
     }) else {
@@ -452,22 +455,27 @@ fn requests_reach_the_service_and_replies_come_back_in_order() {
     };
     assert_eq!(e.field.as_deref(), Some("name"));
     let list: Vec<crate::service::api::ControllerInfo> =
-        c.call_as(&Command::ControllerList).unwrap();
+        c.call_as(&OperatorCommand::ControllerList).unwrap();
     assert!(list.iter().any(|i| i.name == "rsmc" && i.active));
     let started: RecordStarted = c
-        .call_as(&Command::RecordStart {
+        .call_as(&OperatorCommand::RecordStart {
             path: Some("x.csv".into()),
         })
         .unwrap();
     assert_eq!(started.path, PathBuf::from("/tmp/x.csv"));
-    let summary: crate::service::api::RecordingSummary = c.call_as(&Command::RecordStop).unwrap();
+    let summary: crate::service::api::RecordingSummary =
+        c.call_as(&OperatorCommand::RecordStop).unwrap();
     assert_eq!(summary.records, 10);
 
     // Pipelined: three requests written at once, three replies in order.
-    let ids: Vec<u64> = [Command::Status, Command::Disarm, Command::Stats]
-        .iter()
-        .map(|cmd| c.send(cmd).unwrap())
-        .collect();
+    let ids: Vec<u64> = [
+        OperatorCommand::Status,
+        OperatorCommand::Disarm,
+        OperatorCommand::Stats,
+    ]
+    .iter()
+    .map(|cmd| c.send(cmd).unwrap())
+    .collect();
     for id in ids {
         let (got, _) = c.read_reply().unwrap();
         assert_eq!(got, Some(id));
@@ -496,7 +504,7 @@ fn oversized_lines_are_refused_and_the_connection_closed() {
     let Err(ClientError::Refused(e)) = c.read_reply() else {
         panic!("oversized line accepted")
     };
-    assert_eq!(e.kind, ErrorKind::Oversized);
+    assert_eq!(e.kind, ReplyErrorKind::Oversized);
     assert!(e.message.contains("64 bytes"), "{}", e.message);
     assert_eq!(c.read_line().unwrap(), None, "connection left open");
     // A line of exactly the limit is read (and answered).
@@ -513,7 +521,7 @@ fn a_watch_streams_status_and_ends_on_count_or_the_next_request() {
     let h = harness(4096);
     let mut c = h.client();
     let id = c
-        .send(&Command::Watch {
+        .send(&OperatorCommand::Watch {
             hz: 1000.0,
             count: Some(5),
         })
@@ -526,16 +534,16 @@ fn a_watch_streams_status_and_ends_on_count_or_the_next_request() {
     }
     assert!(ticks.windows(2).all(|w| w[0] <= w[1]), "{ticks:?}");
     // After the count, the connection takes requests again.
-    c.call(&Command::Hello).unwrap();
+    c.call(&OperatorCommand::Hello).unwrap();
 
     // An endless watch, ended by the next request, which is then answered.
-    c.send(&Command::Watch {
+    c.send(&OperatorCommand::Watch {
         hz: 200.0,
         count: None,
     })
     .unwrap();
     c.read_reply().unwrap();
-    let hello_id = c.send(&Command::Hello).unwrap();
+    let hello_id = c.send(&OperatorCommand::Hello).unwrap();
     loop {
         let (got, v) = c.read_reply().unwrap();
         if got == Some(hello_id) {
@@ -553,7 +561,7 @@ fn a_slow_call_holds_up_only_its_own_connection() {
     let h = harness(4096);
     let (started, release) = h.fake.block_hook();
     let mut slow = h.client();
-    slow.send(&Command::ControllerSet {
+    slow.send(&OperatorCommand::ControllerSet {
         name: "block".into(),
         gains: None,
     })
@@ -562,7 +570,7 @@ fn a_slow_call_holds_up_only_its_own_connection() {
     // While that call is blocked in the service, another client is served.
     let mut other = h.client();
     for _ in 0..20 {
-        other.call(&Command::Status).unwrap();
+        other.call(&OperatorCommand::Status).unwrap();
     }
     release.send(()).unwrap();
     slow.read_reply().unwrap();
@@ -575,15 +583,15 @@ fn a_panic_in_the_service_is_an_internal_error_for_that_request_only() {
     }
     let h = harness(4096);
     let mut c = h.client();
-    let Err(ClientError::Refused(e)) = c.call(&Command::ControllerSet {
+    let Err(ClientError::Refused(e)) = c.call(&OperatorCommand::ControllerSet {
         name: "panic".into(),
         gains: None,
     }) else {
         panic!("a panic was not reported")
     };
-    assert_eq!(e.kind, ErrorKind::Internal);
-    c.call(&Command::Status).unwrap();
-    h.client().call(&Command::Status).unwrap();
+    assert_eq!(e.kind, ReplyErrorKind::Internal);
+    c.call(&OperatorCommand::Status).unwrap();
+    h.client().call(&OperatorCommand::Status).unwrap();
 }
 
 #[test]
@@ -593,7 +601,7 @@ fn shutdown_is_answered_then_handed_to_the_service() {
     }
     let h = harness(4096);
     let mut c = h.client();
-    c.call(&Command::Shutdown).unwrap();
+    c.call(&OperatorCommand::Shutdown).unwrap();
     assert_eq!(c.read_line().unwrap(), None);
     for _ in 0..1000 {
         if h.fake.shutdowns.load(Ordering::Relaxed) == 1 {
@@ -640,7 +648,7 @@ fn garbage_and_unknown_requests_never_stall_the_server() {
     }
     let before = h.fake.heartbeat.load(Ordering::Relaxed);
     let mut c = h.client();
-    let s: crate::service::api::Status = c.call_as(&Command::Status).unwrap();
+    let s: crate::service::api::Status = c.call_as(&OperatorCommand::Status).unwrap();
     assert!(s.heartbeat >= before);
 }
 
@@ -650,7 +658,7 @@ fn connections_beyond_the_limit_are_told_busy() {
     let held: Vec<Client> = (0..super::server::MAX_CONNECTIONS)
         .map(|_| {
             let mut c = h.client();
-            c.call(&Command::Hello).unwrap();
+            c.call(&OperatorCommand::Hello).unwrap();
             c
         })
         .collect();
@@ -658,12 +666,12 @@ fn connections_beyond_the_limit_are_told_busy() {
     let Err(ClientError::Refused(e)) = extra.read_reply() else {
         panic!("connection beyond the limit served")
     };
-    assert_eq!(e.kind, ErrorKind::Busy);
+    assert_eq!(e.kind, ReplyErrorKind::Busy);
     drop(held);
     // Slots come back when the clients leave.
     for _ in 0..1000 {
         let mut c = h.client();
-        if c.call(&Command::Hello).is_ok() {
+        if c.call(&OperatorCommand::Hello).is_ok() {
             return;
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -686,7 +694,7 @@ fn the_socket_is_replaced_when_stale_and_refused_when_live() {
     assert!(e.to_string().contains("another daemon is listening"), "{e}");
     Client::connect(&socket, None)
         .unwrap()
-        .call(&Command::Hello)
+        .call(&OperatorCommand::Hello)
         .unwrap();
     plane.shutdown();
     assert!(!socket.exists(), "socket file left behind");
@@ -712,17 +720,17 @@ fn a_line_left_unfinished_times_out_and_its_connection_closes() {
     // Meanwhile another client is served.
     Client::connect(&socket, None)
         .unwrap()
-        .call(&Command::Hello)
+        .call(&OperatorCommand::Hello)
         .unwrap();
     let Err(ClientError::Refused(e)) = slow.read_reply() else {
         panic!("an unfinished line was not timed out")
     };
-    assert_eq!(e.kind, ErrorKind::Timeout);
+    assert_eq!(e.kind, ReplyErrorKind::Timeout);
     assert_eq!(slow.read_line().unwrap(), None);
     // An idle connection (no partial line) is not timed out.
     let mut idle = Client::connect(&socket, Some(Duration::from_secs(10))).unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    idle.call(&Command::Hello).unwrap();
+    idle.call(&OperatorCommand::Hello).unwrap();
     plane.shutdown();
 }
 
@@ -736,7 +744,7 @@ fn a_socket_bound_but_never_served_is_removed() {
     // While bound, another daemon is refused.
     assert!(matches!(
         super::bind(&config(&socket, 4096)),
-        Err(super::ServeError::InUse { .. })
+        Err(super::ControlPlaneError::InUse { .. })
     ));
     drop(bound);
     assert!(!socket.exists());
@@ -757,7 +765,7 @@ fn an_unreachable_daemon_is_a_clear_error() {
 fn shutting_the_plane_down_closes_open_connections() {
     let mut h = harness(4096);
     let mut c = h.client();
-    c.send(&Command::Watch {
+    c.send(&OperatorCommand::Watch {
         hz: 10.0,
         count: None,
     })
@@ -776,9 +784,9 @@ fn shutting_the_plane_down_closes_open_connections() {
 fn a_key_given_twice_is_refused_not_resolved() {
     // serde_json keeps the last `cmd`: this would be an `arm`.
     let (_, e) = err_of(r#"{"v":1,"cmd":"status","cmd":"arm"}"#);
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
     assert!(e.message.contains("duplicate key `cmd`"), "{}", e.message);
     let (_, e) =
         err_of(r#"{"v":1,"cmd":"reference_set","reference":{"kind":"d4","scale":0.1,"scale":9}}"#);
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
 }

@@ -9,7 +9,7 @@ use std::process::{Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use eha_config::{Config, SimMode};
-use eha_daemon::control_plane::{Client, Command as Request};
+use eha_daemon::control_plane::{Client, OperatorCommand};
 use eha_tests::{ChildGuard, bin, unique_instance};
 
 /// Upper bound on waits for a process to come up or go down: a hang guard, not a measurement.
@@ -185,7 +185,7 @@ impl Daemon {
                 panic!("ehad serve exited early ({status}):\n{}", self.log_text());
             }
             if let Ok(mut c) = Client::connect(&self.socket, Some(Duration::from_secs(5)))
-                && let Ok(s) = c.call(&Request::Status)
+                && let Ok(s) = c.call(&OperatorCommand::Status)
                 && s["heartbeat"].as_u64().is_some_and(|h| h > 0)
             {
                 return;
@@ -204,7 +204,7 @@ impl Daemon {
     }
 
     pub fn status(&self) -> serde_json::Value {
-        self.client().call(&Request::Status).unwrap()
+        self.client().call(&OperatorCommand::Status).unwrap()
     }
 
     /// `ehactl --socket S ARGS...` as this process's user.

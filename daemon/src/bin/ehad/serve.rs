@@ -214,19 +214,20 @@ fn plane_probe(
     socket: std::path::PathBuf,
     interval: Option<Duration>,
 ) -> impl FnMut() -> Result<(), String> + Send + 'static {
-    use eha_daemon::control_plane::{Client, Command};
+    use eha_daemon::control_plane::{Client, OperatorCommand};
     let timeout = interval.map_or(Duration::from_secs(5), |i| i / 2);
     let mut client: Option<Client> = None;
     move || {
         // A kept connection may have been closed as idle: one fresh try then.
         if let Some(mut c) = client.take()
-            && c.call(&Command::Status).is_ok()
+            && c.call(&OperatorCommand::Status).is_ok()
         {
             client = Some(c);
             return Ok(());
         }
         let mut c = Client::connect(&socket, Some(timeout)).map_err(|e| e.to_string())?;
-        c.call(&Command::Status).map_err(|e| e.to_string())?;
+        c.call(&OperatorCommand::Status)
+            .map_err(|e| e.to_string())?;
         client = Some(c);
         Ok(())
     }
