@@ -19,9 +19,11 @@ use crate::scenario::{FreqPlan, Measure, Scenario};
 /// What to compare, and where the results go.
 #[derive(Debug, Clone)]
 pub struct CompareOptions {
+    /// Directory for the report, the figures, summary.json and one directory per run.
     pub out_dir: PathBuf,
     /// The configuration every run starts from (the embedded simulated rig by default).
     pub base: Config,
+    /// The stepped-sine plan of the frequency-response scenario.
     pub plan: FreqPlan,
     /// Half-width of the uniform sensor noise of the `d4_noise` scenario [m].
     pub noise_m: f64,
@@ -31,6 +33,7 @@ pub struct CompareOptions {
     pub controllers: Option<Vec<String>>,
     /// `NAME=FILE` gains files, each an extra controller.
     pub gains: Vec<String>,
+    /// The `ehad` and `eha-sim` executables the runs start.
     pub bins: Binaries,
     /// Runs at a time.
     pub parallel: usize,
@@ -43,22 +46,30 @@ pub struct CompareOptions {
 /// A controller of the comparison as the report lists it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControllerInfo {
+    /// Name in the tables and figures (`--controllers`).
     pub label: String,
+    /// The controller kind `ehad` runs (`rsmc`, `pid`, ...); None when skipped.
     pub controller: Option<String>,
+    /// What it is (the design behind its gains).
     pub description: String,
+    /// The gains file handed to `ehad --gains`; None: the configuration's gains.
     pub gains_file: Option<String>,
+    /// Why it was left out of every scenario; None when it ran.
     pub skipped: Option<String>,
 }
 
 /// A measured frequency response.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FreqResult {
+    /// One point per stepped-sine frequency, in the plan's order.
     pub points: Vec<FreqPoint>,
     /// -3 dB bandwidth.
     pub bandwidth: Crossing,
     /// The +/-3 dB band (ends at a resonance peak too).
     pub band_3db: Crossing,
+    /// Largest amplitude ratio of the points [dB] (above 0: a resonance).
     pub peak_db: f64,
+    /// Frequency of that largest ratio [rad/s].
     pub peak_rad_s: f64,
 }
 
@@ -66,23 +77,32 @@ pub struct FreqResult {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
+    /// The run completed and its recording was read.
     Ok,
     /// ehad stopped the loop on a fault; the metrics cover the recording up to it.
     Fault,
+    /// ehad refused the run or failed before a recording (see the row's message).
     Failed,
+    /// Not run: the controller was left out of the comparison.
     Skipped,
 }
 
 /// One controller in one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Row {
+    /// The controller's label.
     pub label: String,
+    /// How the run ended.
     pub status: Status,
     /// ehad's message (failed), the fault text (fault) or why it was skipped.
     pub message: Option<String>,
+    /// The run's directory (run.csv, run.svg, summary.json), relative to the output directory.
     pub run_dir: Option<String>,
+    /// Wall time of the ehad process [s].
     pub wall_s: Option<f64>,
+    /// Tracking metrics (tracking scenarios with data).
     pub tracking: Option<Tracking>,
+    /// The measured frequency response (the frequency-response scenario with data).
     pub frequency: Option<FreqResult>,
 }
 
@@ -96,41 +116,58 @@ impl Row {
 /// One scenario's results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ScenarioResult {
+    /// The scenario's stable identifier (see `Scenario::id`).
     pub id: String,
+    /// Its heading in the report.
     pub title: String,
+    /// What the thesis shows for it.
     pub thesis: String,
+    /// Length of each run [s].
     pub duration_s: f64,
+    /// One row per controller, in the comparison's order.
     pub rows: Vec<Row>,
     /// The figure, relative to the output directory.
     pub plot: Option<String>,
+    /// Why the figure could not be drawn, if it could not.
     pub plot_error: Option<String>,
 }
 
 /// Everything a comparison produced (also written as summary.json).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Comparison {
+    /// The reduced (CI) set was run.
     pub quick: bool,
+    /// Runs at a time.
     pub parallel: usize,
+    /// Number of ehad runs made (controllers times scenarios, less the skipped).
     pub runs: usize,
+    /// Wall time of the whole comparison [s].
     pub wall_time_s: f64,
     /// Sum of the runs' simulated seconds.
     pub simulated_s: f64,
+    /// Half-width of the `d4_noise` scenario's uniform sensor noise [m].
     pub noise_m: f64,
+    /// Piston speed at full command [m/s] (`EhaParams::max_speed`), the limit references are checked against.
     pub max_speed_m_s: f64,
     /// The command saturation of the runs [V] (`actuator.max_volts`).
     pub max_volts: f64,
+    /// Amplitude A of the frequency-response reference `A (1 - cos w t)` [m].
     pub freq_amplitude_m: f64,
+    /// Every controller of the comparison, run or skipped.
     pub controllers: Vec<ControllerInfo>,
+    /// Every scenario's results.
     pub scenarios: Vec<ScenarioResult>,
     /// The thesis's figures next to ours.
     pub thesis_checks: Vec<report::ThesisCheck>,
 }
 
 impl Comparison {
+    /// The results of scenario `id`.
     pub fn scenario(&self, id: &str) -> Option<&ScenarioResult> {
         self.scenarios.iter().find(|s| s.id == id)
     }
 
+    /// The row of controller `label` in scenario `scenario`.
     pub fn row(&self, scenario: &str, label: &str) -> Option<&Row> {
         self.scenario(scenario)?
             .rows

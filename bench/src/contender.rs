@@ -10,6 +10,7 @@ use eha_config::{ControllerKind, GainsFile};
 pub struct Contender {
     /// Name in tables, plots and `--controllers` (e.g. `rsmc`, or the NAME of `--gains`).
     pub label: String,
+    /// The controller kind `ehad --controller` runs.
     pub kind: ControllerKind,
     /// Gains file passed to `ehad --gains`; None: the configuration's gains.
     pub gains: Option<PathBuf>,
@@ -20,11 +21,19 @@ pub struct Contender {
 /// A controller of the comparison, or why it is left out.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Entry {
+    /// Runs in every scenario.
     Run(Contender),
-    Skipped { label: String, reason: String },
+    /// Left out of every scenario.
+    Skipped {
+        /// The label it would have had.
+        label: String,
+        /// Why (e.g. a gains file that does not load).
+        reason: String,
+    },
 }
 
 impl Entry {
+    /// The label, run or skipped.
     pub fn label(&self) -> &str {
         match self {
             Entry::Run(c) => &c.label,

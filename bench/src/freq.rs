@@ -64,6 +64,7 @@ pub fn fit_sine(t: &[f64], v: &[f64], omega: f64, t0: f64, from: f64, to: f64) -
 /// One point of a measured frequency response.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FreqPoint {
+    /// Frequency of the segment [rad/s].
     pub omega: f64,
     /// |X| / |R|.
     pub ratio: f64,

@@ -12,19 +12,24 @@ pub struct Tracking {
     pub sqrt_sum_e2: f64,
     /// sqrt(sum e_k^2 / N) [m], what the thesis calls its "2-norm".
     pub rms: f64,
+    /// max |e_k| [m].
     pub max_abs_e: f64,
     /// max |e| as a percentage of the reference's travel (max r - min r), as C.4 states it.
     pub max_e_percent_of_travel: f64,
     /// Time from `settle_from` until |e| stays within `settle_band` [s]; None when it does
     /// not settle within the run or the scenario has no settling time.
     pub settling_time: Option<f64>,
+    /// When the settling time is counted from [s] (the scenario's; None: no settling time).
     pub settle_from: Option<f64>,
+    /// Half-width of the settling band [m].
     pub settle_band: f64,
     /// max |u| the controller commanded, before the saturation [V] (PLANT.md section 4).
     pub max_abs_u_commanded: f64,
     /// max |u| applied (written after the saturation) [V]: at most the limit.
     pub max_abs_u_applied: f64,
+    /// Fraction of the samples (0 to 1) whose command reached the saturation.
     pub saturated_fraction: f64,
+    /// Samples the figures are computed over.
     pub samples: u64,
 }
 

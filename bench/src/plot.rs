@@ -11,8 +11,11 @@ use plotters::prelude::*;
 /// in every figure even when other runs failed.
 #[derive(Debug, Clone)]
 pub struct Line {
+    /// Legend text.
     pub label: String,
+    /// Index into the palette (wraps around).
     pub colour: usize,
+    /// (x, y) in the figure's units, in drawing order.
     pub points: Vec<(f64, f64)>,
 }
 

@@ -12,10 +12,13 @@ use crate::freq::Crossing;
 /// A figure of the thesis and what this comparison measured for it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ThesisCheck {
+    /// The scenario id the figure belongs to.
     pub scenario: String,
     /// Where the thesis says it and what.
     pub claim: String,
+    /// The thesis's figure, as text.
     pub thesis: String,
+    /// Ours, as text.
     pub ours: String,
     /// Whether our figure agrees; None when a run needed for it produced no data.
     pub agrees: Option<bool>,

@@ -17,7 +17,9 @@ use crate::series::Series;
 /// The binaries a comparison starts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Binaries {
+    /// The `ehad` executable.
     pub ehad: PathBuf,
+    /// The `eha-sim` executable `ehad --sim-bin` starts.
     pub sim: PathBuf,
 }
 
@@ -60,6 +62,7 @@ impl Binaries {
 /// A finished run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunData {
+    /// The recording's columns.
     pub series: Series,
     /// The loop stopped on a fault (ehad's text); the recording up to it is kept.
     pub fault: Option<String>,
@@ -79,6 +82,7 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// The run's data, if it produced any.
     pub fn data(&self) -> Option<&RunData> {
         match self {
             Outcome::Done(d) => Some(d),
@@ -90,6 +94,7 @@ impl Outcome {
 /// One run to make.
 #[derive(Debug, Clone)]
 pub struct Job {
+    /// The controller to run.
     pub contender: Contender,
     /// The full run configuration (lockstep, its own instance).
     pub config: Config,

@@ -9,7 +9,9 @@ pub enum Measure {
     /// Tracking metrics; the settling time, when meaningful, is taken from `settle_from` [s]
     /// into a band of `settle_band` [m].
     Tracking {
+        /// Start of the settling-time count [s]; None: no settling time.
         settle_from: Option<f64>,
+        /// Half-width of the settling band [m].
         settle_band: f64,
     },
     /// Amplitude ratio and phase per stepped-sine segment, -3 dB bandwidth.
@@ -23,6 +25,7 @@ pub struct Scenario {
     pub id: &'static str,
     /// Heading in the report.
     pub title: String,
+    /// The reference every controller tracks.
     pub reference: ReferenceConfig,
     /// Run length [s].
     pub duration: f64,
@@ -30,6 +33,7 @@ pub struct Scenario {
     pub drift: f64,
     /// Additive sensor noise (kind, amplitude [m]); None keeps the encoder noise-free.
     pub noise: Option<(NoiseKind, f64)>,
+    /// How the run is read.
     pub measure: Measure,
     /// What the thesis shows for this scenario, for the report.
     pub thesis: &'static str,
@@ -40,11 +44,13 @@ pub struct Scenario {
 pub struct FreqPlan {
     /// Amplitude A of `A (1 - cos w t)` [m].
     pub amplitude: f64,
+    /// Frequencies w, in the order run [rad/s].
     pub freqs_rad_s: Vec<f64>,
     /// Measured periods per frequency.
     pub cycles: u32,
     /// Settling periods per frequency (at least), and at least `settle_s` seconds.
     pub settle_cycles: u32,
+    /// Least settling time per frequency [s].
     pub settle_s: f64,
 }
 
@@ -84,6 +90,7 @@ impl FreqPlan {
         }
     }
 
+    /// The stepped-sine reference of this plan.
     pub fn reference(&self) -> ReferenceConfig {
         ReferenceConfig::SteppedSine {
             amplitude: self.amplitude,

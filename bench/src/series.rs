@@ -5,7 +5,9 @@ use std::path::Path;
 /// The columns of a run the comparison uses.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Series {
+    /// Time of each sample since the start of the run [s].
     pub t: Vec<f64>,
+    /// Reference position [m].
     pub r: Vec<f64>,
     /// Measured position [m].
     pub y: Vec<f64>,
@@ -17,14 +19,17 @@ pub struct Series {
     pub u_raw: Vec<f64>,
     /// Command written [V].
     pub u: Vec<f64>,
+    /// The command reached the saturation in this sample.
     pub saturated: Vec<bool>,
 }
 
 impl Series {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t.len()
     }
 
+    /// No samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
@@ -84,6 +89,7 @@ impl Series {
         Ok(s)
     }
 
+    /// Reads a `run.csv`; the error names the file and what is wrong.
     pub fn load(path: &Path) -> Result<Series, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;

@@ -9,8 +9,12 @@ use thiserror::Error;
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 #[error("parameter `{field}` = {value}: expected {expected}")]
 pub struct ParamError {
+    /// The field's name in [`EhaParams`] (the `[plant]` key of eha-config, except
+    /// `max_volts`, which is `actuator.max_volts` there).
     pub field: &'static str,
+    /// The value refused.
     pub value: f64,
+    /// What an accepted value is, in words.
     pub expected: &'static str,
 }
 
@@ -29,9 +33,13 @@ pub struct EhaParams {
     pub leakage: f64,
     /// Linear viscous friction eta of Appendix C [N s/m].
     pub viscous_friction: f64,
-    /// Friction coefficients of (D.4): Ff = a2 v + sgn(v)(a1 v^2 + a3).
+    /// Quadratic friction coefficient a1 of (D.4), `Ff = a2 v + sgn(v)(a1 v^2 + a3)`
+    /// [N s^2/m^2]; a documented estimate (the thesis prints no value).
     pub a1: f64,
+    /// Linear friction coefficient a2 of (D.4) [N s/m]; negative in the thesis (-1450): the
+    /// friction falls with speed at low speeds.
     pub a2: f64,
+    /// Coulomb friction a3 of (D.4) [N]; a documented estimate.
     pub a3: f64,
     /// Sampling period of the printed Appendix D model [s].
     pub printed_ts: f64,
