@@ -13,8 +13,11 @@ pub const GAINS_SCHEMA: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GainsFile {
+    /// Schema version of the file; this build reads [`GAINS_SCHEMA`].
     pub schema: u32,
+    /// How the gains were obtained and checked.
     pub meta: GainsMeta,
+    /// The gains, tagged by their controller.
     pub gains: Gains,
 }
 
@@ -46,15 +49,22 @@ pub struct GainsMeta {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// What the optimisation solver reported.
 pub struct SolverRecord {
+    /// Final status, as the solver names it (e.g. `Solved`).
     pub status: String,
+    /// Iterations it took.
     pub iterations: u32,
+    /// Primal residual at the end (feasibility of the constraints).
     pub primal_residual: f64,
+    /// Dual residual at the end.
     pub dual_residual: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// Closed-loop figures recomputed from the gains, independently of the synthesis; each only
+/// where it applies to the method.
 pub struct Verified {
     /// Closed-loop spectral radius on the design model (for PID gains: the filtered-derivative
     /// PID as `ehad` runs it, closed around the exact ZOH model, away from the limits); for
@@ -65,8 +75,10 @@ pub struct Verified {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robust_spectral_radius: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// H-inf norm of the closed loop's performance channel on the design model.
     pub hinf_norm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// H2 norm of the closed loop (B.2)+(B.3) on the design model.
     pub h2_norm: Option<f64>,
     /// H2: the controller-independent lower bound of the closed-loop H2 norm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -80,14 +92,20 @@ pub struct Verified {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "controller", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Gains {
+    /// For `hinf_pi_ff`.
     HinfPiFf(HinfPiFfConfig),
+    /// For `pid`.
     Pid(PidConfig),
+    /// For `h2`.
     H2(H2Config),
+    /// For `rsmc`.
     Rsmc(SmcConfig),
+    /// For `wang_smc`.
     WangSmc(SmcConfig),
 }
 
 impl Gains {
+    /// The controller these gains are for.
     pub fn controller(&self) -> ControllerKind {
         match self {
             Gains::HinfPiFf(_) => ControllerKind::HinfPiFf,
@@ -175,6 +193,7 @@ impl GainsFile {
         Self::from_toml_str(&text, &origin)
     }
 
+    /// Parses a gains file's text; `origin` names it in errors. Refuses another schema.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<GainsFile, ConfigError> {
         let file: GainsFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
@@ -191,6 +210,7 @@ impl GainsFile {
         Ok(file)
     }
 
+    /// The file as TOML text.
     pub fn to_toml_string(&self) -> String {
         toml::to_string(self).expect("a gains file always serialises")
     }

@@ -10,25 +10,36 @@ pub const EMBEDDED_HPCS: &str = include_str!("../shipped/hpcs.toml");
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A design configuration of the Appendix B HPCS (`eha-synth --config hpcs.toml`).
 pub struct HpcsConfig {
     /// Schema version; this build reads 1.
     pub schema: u32,
+    /// `[hpcs]`: the plant, the reference model and the period.
     pub hpcs: HpcsPlantConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The Appendix B plant `G(s) = plant_gain / (s^3 + plant_damping s^2 + plant_stiffness s)`
+/// (volts in, LVDT volts out) and the reference model `xr' = -reference_pole xr + w`,
+/// `yr = reference_output_gain xr` of (B.2).
 pub struct HpcsPlantConfig {
+    /// Numerator of G(s) [1/s^3].
     pub plant_gain: f64,
+    /// s^2 coefficient of G(s)'s denominator [1/s].
     pub plant_damping: f64,
+    /// s coefficient of G(s)'s denominator [1/s^2].
     pub plant_stiffness: f64,
+    /// Pole of the reference model [rad/s].
     pub reference_pole: f64,
+    /// Output gain of the reference model.
     pub reference_output_gain: f64,
     /// Sampling period [s].
     pub ts: f64,
 }
 
 impl HpcsConfig {
+    /// Reads, parses and validates a file.
     pub fn load(path: &std::path::Path) -> Result<HpcsConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             path: path.display().to_string(),
@@ -37,6 +48,7 @@ impl HpcsConfig {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<HpcsConfig, ConfigError> {
         let config: HpcsConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
@@ -85,6 +97,7 @@ impl HpcsConfig {
         Ok(())
     }
 
+    /// The parameters as the maths crate takes them.
     pub fn params(&self) -> HpcsParams {
         let h = &self.hpcs;
         HpcsParams {

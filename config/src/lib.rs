@@ -1,4 +1,5 @@
 #![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
 
 mod gains;
 mod hpcs;
@@ -18,19 +19,33 @@ pub const EMBEDDED_SIM: &str = include_str!("../shipped/sim.toml");
 /// Why a configuration was refused.
 #[derive(Debug, Error)]
 pub enum ConfigError {
+    /// The file could not be read.
     #[error("cannot read config file {path}: {source}")]
     Read {
+        /// The file.
         path: String,
+        /// Why.
         #[source]
         source: std::io::Error,
     },
+    /// Not valid TOML, or not the schema (unknown key, wrong type, missing key).
     #[error("{origin}: {message}")]
-    Parse { origin: String, message: String },
+    Parse {
+        /// What was parsed: a path, or a name such as "embedded sim.toml".
+        origin: String,
+        /// The parser's message, with the line and column.
+        message: String,
+    },
+    /// A value out of its range, or inconsistent with another.
     #[error("{origin}: `{field}` = {value}: expected {expected}")]
     Invalid {
+        /// What was parsed: a path, or a name such as "command line".
         origin: String,
+        /// The key, dotted from the top of the file (`plant.mass`).
         field: String,
+        /// The value refused, as text.
         value: String,
+        /// What an accepted value is, in words.
         expected: String,
     },
 }

@@ -11,15 +11,24 @@ use serde::{Deserialize, Serialize};
 pub struct Config {
     /// Schema version of the file; this build reads 1.
     pub schema: u32,
+    /// `[plant]`: the physical parameters and the truth-model options.
     pub plant: PlantConfig,
+    /// `[sensor]`: the position encoder as the simulator models it.
     pub sensor: SensorConfig,
+    /// `[actuator]`: the pump command's range and DAC.
     pub actuator: ActuatorConfig,
     #[serde(rename = "loop")]
+    /// `[loop]`: rate and scheduling of the control loop.
     pub control_loop: LoopConfig,
+    /// `[controller]`: which controller runs, and every controller's gains.
     pub controller: ControllerConfig,
+    /// `[estimator]`: the EKF the state-feedback controllers read.
     pub estimator: EstimatorConfig,
+    /// `[reference]`: the reference of a run (`ehad run`; the service starts without one).
     pub reference: ReferenceConfig,
+    /// `[backend]`: which rig the loop drives and how it connects.
     pub backend: BackendConfig,
+    /// `[run]`: length and output directory of a single run.
     pub run: RunConfig,
     /// The service's operator control plane (`ehad serve`).
     #[serde(default)]
@@ -36,57 +45,89 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
+    /// Moving mass M [kg].
     pub mass: f64,
+    /// Piston area Ap [m^2].
     pub piston_area: f64,
+    /// Pump displacement Dp [m^3/rad].
     pub pump_displacement: f64,
+    /// Effective bulk modulus beta_e [Pa].
     pub bulk_modulus: f64,
+    /// Lumped cross-port leakage coefficient CT [m^3/(s Pa)].
     pub leakage: f64,
+    /// Linear viscous friction eta of the Appendix C model [N s/m].
     pub viscous_friction: f64,
+    /// Friction coefficient a1 of (D.4), `Ff = a2 v + sgn(v)(a1 v^2 + a3)` [N s^2/m^2]; an estimate fitted to Fig. D.1.
     pub a1: f64,
+    /// Friction coefficient a2 of (D.4) [N s/m] (negative in the thesis).
     pub a2: f64,
+    /// Coulomb friction a3 of (D.4) [N]; an estimate fitted to Fig. D.1.
     pub a3: f64,
+    /// Sampling period of the printed Appendix D model [s], at which `printed_a32` and `printed_b3` hold.
     pub printed_ts: f64,
+    /// Printed A(3,2) of the (D.10) model (-78.10); the chamber volume V0 is derived from it.
     pub printed_a32: f64,
+    /// Printed B(3) of the (D.10) model (1.07 per volt); the pump gain Kv is derived from it.
     pub printed_b3: f64,
+    /// Full stroke [m]; the piston moves +/- stroke/2 about mid-stroke.
     pub stroke: f64,
+    /// Make-up accumulator pressure P_acc [Pa] (the check valves' supply in the truth model).
     pub accumulator_pressure: f64,
+    /// Initial piston position of the truth plant [m] from mid-stroke; inside the stroke.
     pub x0: f64,
+    /// RK4 sub-steps of the truth plant per control period (1 to 1000).
     pub substeps: u32,
     /// Pump-motor time constant [s]; 0 disables the lag.
     pub motor_lag: f64,
+    /// Slow drift of the friction coefficients in the truth plant.
     pub drift: DriftConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// Friction drift of the truth plant, `a_i(t) = a_i (1 + amplitude sin(2 pi f_i t + phi_i))`
+/// for the (D.4) coefficients a1, a2, a3 (the +/-10 % uncertainty of D.2.2 at amplitude 0.1).
 pub struct DriftConfig {
+    /// Relative amplitude, in [0, 1); 0 is the nominal plant.
     pub amplitude: f64,
+    /// f_i of a1, a2, a3 [Hz].
     pub freq_hz: [f64; 3],
+    /// phi_i of a1, a2, a3 [rad].
     pub phase: [f64; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The position encoder the simulator models (a Gurley LE18-style linear encoder on a
+/// quadrature counter).
 pub struct SensorConfig {
     /// Encoder resolution [m per count].
     pub resolution: f64,
     /// Transport delay in whole periods.
     pub delay_samples: u32,
+    /// Seed of the noise generator: equal seeds give equal runs.
     pub seed: u64,
+    /// Additive measurement noise, on top of the quantisation.
     pub noise: NoiseConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// The distribution of additive sensor noise.
 pub enum NoiseKind {
+    /// No noise: the reading is the quantised position.
     None,
+    /// Uniform in +/- `amplitude`.
     Uniform,
+    /// Gaussian with standard deviation `amplitude`.
     Gaussian,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// Additive sensor noise.
 pub struct NoiseConfig {
+    /// Its distribution.
     pub kind: NoiseKind,
     /// Half-width (uniform) or standard deviation (gaussian) [m].
     pub amplitude: f64,
@@ -94,13 +135,17 @@ pub struct NoiseConfig {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The pump command.
 pub struct ActuatorConfig {
+    /// Command saturation [V]: commands are clamped to +/- max_volts.
     pub max_volts: f64,
+    /// DAC resolution over +/- max_volts [bits] (the simulator quantises the command to it).
     pub dac_bits: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// What the loop does after a period that ran past its deadline.
 pub enum OverrunPolicy {
     /// Resume at the next period boundary after an overrun; missed periods are counted.
     Skip,
@@ -110,11 +155,16 @@ pub enum OverrunPolicy {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The control loop's rate and real-time scheduling.
 pub struct LoopConfig {
+    /// Control rate [Hz]; the period is Ts = 1 / rate_hz.
     pub rate_hz: f64,
+    /// SCHED_FIFO priority of the loop thread, when the process may set it.
     pub priority: i32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// CPU the loop thread is pinned to, when permitted; None: no pinning.
     pub cpu: Option<usize>,
+    /// See [`OverrunPolicy`].
     pub overrun_policy: OverrunPolicy,
 }
 
@@ -122,22 +172,29 @@ pub struct LoopConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerConfig {
+    /// The controller that runs at start.
     pub kind: ControllerKind,
+    /// Gains of the H-inf PI plus feedforward law (C.10).
     pub hinf_pi_ff: HinfPiFfConfig,
+    /// Gains of the PID.
     pub pid: PidConfig,
     /// The H2 controller has no hand-written default: its matrices come from `eha-synth
     /// --method h2` (a gains file, or pasted here).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h2: Option<H2Config>,
+    /// The thesis's robust sliding-mode law (D.16)/(D.26).
     pub rsmc: SmcConfig,
+    /// The Wang 2008-style sliding-mode baseline (LQR surface, nominal friction only).
     pub wang_smc: SmcConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// The run-time controllers, by their config and CLI names.
 pub enum ControllerKind {
     /// H-inf PI plus feedforward (C.10); Ziegler-Nichols PI gains run on it too.
     HinfPiFf,
+    /// PID with a filtered derivative.
     Pid,
     /// H2 model-reference dynamic output feedback (B.3).
     H2,
@@ -148,6 +205,7 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every kind, in the order tables list them.
     pub const ALL: [ControllerKind; 5] = [
         ControllerKind::HinfPiFf,
         ControllerKind::Pid,
@@ -156,6 +214,7 @@ impl ControllerKind {
         ControllerKind::WangSmc,
     ];
 
+    /// The name in config files and on the command line (`hinf_pi_ff`, ...).
     pub fn name(self) -> &'static str {
         match self {
             ControllerKind::HinfPiFf => "hinf_pi_ff",
@@ -184,19 +243,30 @@ impl ControllerKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HinfPiFfConfig {
+    /// Proportional gain Kp [V/m].
     pub kp: f64,
+    /// Integral gain Ki [V/m] on the running sum of the errors `sum e_i` (not scaled by Ts).
     pub ki: f64,
+    /// Feedforward gain Kff [V/m] on the reference change `G (r_{k-1} - r_k)`.
     pub kff: f64,
+    /// The feedforward filter G (a static gain; 1 in the thesis).
     pub g: f64,
+    /// Conditional integration at the saturation; the printed law has none (`false`).
     pub anti_windup: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// PID gains: `u = kp e + ki integral(e) + kd de/dt`, the derivative through a first-order
+/// filter.
 pub struct PidConfig {
+    /// Proportional gain [V/m].
     pub kp: f64,
+    /// Integral gain [V/(m s)].
     pub ki: f64,
+    /// Derivative gain [V s/m].
     pub kd: f64,
+    /// Corner frequency of the derivative's first-order filter [Hz].
     pub derivative_filter_hz: f64,
 }
 
@@ -204,9 +274,13 @@ pub struct PidConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StateSpaceConfig {
+    /// State matrix, n x n.
     pub a: Vec<Vec<f64>>,
+    /// Input matrix, n x 1.
     pub b: Vec<Vec<f64>>,
+    /// Output matrix, 1 x n.
     pub c: Vec<Vec<f64>>,
+    /// Feedthrough, 1 x 1.
     pub d: Vec<Vec<f64>>,
 }
 
@@ -253,6 +327,7 @@ pub enum SmcUncertainty {
 pub struct SmcConfig {
     /// `C` of (D.16).
     pub surface: [f64; 2],
+    /// The design model of the regular form and the law.
     pub model: SmcModel,
     /// `q` [1/s], with `0 < q Ts < 1`.
     pub q: f64,
@@ -260,11 +335,13 @@ pub struct SmcConfig {
     pub epsilon: f64,
     /// Use the desired state at k+1 (PLANT.md 1.3); `false` is (D.26) as printed.
     pub feedforward: bool,
+    /// How the friction uncertainty is bounded in the reaching law.
     pub uncertainty: SmcUncertainty,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The EKF on the (D.5)-(D.7) model, position measured.
 pub struct EstimatorConfig {
     /// Process noise variances of (x, v, a) per period.
     pub q: [f64; 3],
@@ -278,49 +355,80 @@ pub struct EstimatorConfig {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ReferenceConfig {
     /// (D.4) scaled: 0.2 gives the 0.02 m version.
-    D4 { scale: f64 },
+    D4 {
+        /// Factor on the printed (D.4) trajectory, whose final level is 0.1 m.
+        scale: f64,
+    },
     /// Steps `[time, level]` with quintic ramps of `ramp` seconds.
-    QuasiStep { steps: Vec<[f64; 2]>, ramp: f64 },
+    QuasiStep {
+        /// `[time [s], level [m]]` pairs, in time order.
+        steps: Vec<[f64; 2]>,
+        /// Duration of each quintic ramp [s].
+        ramp: f64,
+    },
     /// r = A (1 - cos 2 pi f t).
-    Sine { amplitude: f64, freq_hz: f64 },
+    Sine {
+        /// A [m]: r swings between 0 and 2 A.
+        amplitude: f64,
+        /// f [Hz].
+        freq_hz: f64,
+    },
     /// A CSV trajectory with columns t,r (and optional dr, d2r).
-    Csv { path: String },
+    Csv {
+        /// Path of the CSV file.
+        path: String,
+    },
     /// Stepped sines r = A (1 - cos w t) for frequency response (Fig. 4.7): each frequency
     /// [rad/s] runs `settle_cycles` periods (and at least `settle_s` seconds, rounded up to whole
     /// periods), then `cycles` periods to be measured.
     SteppedSine {
+        /// A [m].
         amplitude: f64,
+        /// The frequencies w, in the order run [rad/s].
         freqs_rad_s: Vec<f64>,
+        /// Measured periods per frequency.
         cycles: u32,
+        /// Settling periods per frequency (at least).
         settle_cycles: u32,
+        /// Least settling time per frequency [s]; 0 when omitted.
         #[serde(default)]
         settle_s: f64,
     },
     /// A linear chirp r = A (1 - cos phi(t)): the frequency sweeps from `f0_hz` to `f1_hz` in
     /// `duration` seconds, then runs on at `f1_hz` to the next whole turn and rests at 0.
     Chirp {
+        /// A [m].
         amplitude: f64,
+        /// Start frequency [Hz].
         f0_hz: f64,
+        /// End frequency [Hz].
         f1_hz: f64,
+        /// Sweep time [s].
         duration: f64,
     },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The rig the loop drives.
 pub struct BackendConfig {
+    /// Which backend.
     pub kind: BackendKind,
+    /// The simulator backend's settings (`kind = "sim"`).
     pub sim: SimBackendConfig,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// The backends this build knows.
 pub enum BackendKind {
+    /// `eha-sim` over iceoryx2 shared memory.
     Sim,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+/// How the simulator keeps time.
 pub enum SimMode {
     /// One plant period per command: deterministic, faster than real time.
     Lockstep,
@@ -329,6 +437,7 @@ pub enum SimMode {
 }
 
 impl SimMode {
+    /// The name in config files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             SimMode::Lockstep => "lockstep",
@@ -352,13 +461,19 @@ pub enum PeerLossPolicy {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// The simulator backend: `eha-sim` over iceoryx2 shared memory.
 pub struct SimBackendConfig {
+    /// Names the shared-memory services (1 to 64 of A-Z a-z 0-9 _ -); one rig per instance.
     pub instance: String,
+    /// Lockstep or real time.
     pub mode: SimMode,
     /// Whether ehad starts eha-sim itself.
     pub spawn: bool,
+    /// How long connecting waits for the simulator [ms].
     pub connect_timeout_ms: u64,
+    /// How long a read waits for a sample before it fails [ms].
     pub sample_timeout_ms: u64,
+    /// After this long without a sign of life the peer counts as dead [ms].
     pub peer_timeout_ms: u64,
     /// How long a lockstep wait polls shared memory before it blocks on the wake-up event [us];
     /// 0 blocks at once (no CPU spent, slower round trips).
@@ -370,6 +485,7 @@ pub struct SimBackendConfig {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// A single run (`ehad run`).
 pub struct RunConfig {
     /// Length of a run [s].
     pub duration: f64,
@@ -387,6 +503,7 @@ pub struct ControlConfig {
     pub socket: String,
     /// Group name, or a numeric gid as text.
     pub operator_group: String,
+    /// Group allowed to read status, stats and watch (name or numeric gid).
     pub viewer_group: String,
     /// Longest request line accepted [bytes].
     pub max_request_bytes: usize,
@@ -425,6 +542,7 @@ impl Default for ControlConfig {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// Recordings of the service.
 pub struct RecordingConfig {
     /// Directory for recordings without an explicit path.
     pub dir: String,
@@ -455,16 +573,19 @@ pub struct SupervisorConfig {
     /// Soft position limits [m] (mid-stroke is 0), inside the stroke: the measured position
     /// and the reference must stay in [soft_min, soft_max].
     pub soft_min: f64,
+    /// Upper soft position limit [m].
     pub soft_max: f64,
     /// Following error limit |r - y| <= min_ferror + ferror_per_speed |dr| (LinuxCNC's
     /// MIN_FERROR and the slope of its FERROR ramp): [m] and [s] (m per m/s).
     pub min_ferror: f64,
+    /// Slope of the following-error limit [s] (m of error per m/s of reference speed).
     pub ferror_per_speed: f64,
     /// Periods in a row without a new sample (same sequence number) before the sensor is stale.
     pub stale_periods: u32,
     /// Periods in a row with a new sample but the same reading while the pump was commanded at
     /// least `frozen_min_volts` before the reading counts as frozen (also "stale").
     pub frozen_periods: u32,
+    /// Least command [V] for an unchanged reading to count towards `frozen_periods`.
     pub frozen_min_volts: f64,
     /// A position step between two samples larger than this factor times what the pump's
     /// maximum speed allows in the periods between them is a sensor fault.
@@ -478,6 +599,7 @@ pub struct SupervisorConfig {
     pub slew_trip_s: Option<f64>,
     /// Trip on `overrun_burst` overruns within `overrun_window` periods (real-time mode).
     pub overrun_burst: u32,
+    /// The window of `overrun_burst` [periods].
     pub overrun_window: u32,
 }
 
