@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{Proc, shm_config, spawn_sim, unique_instance};
+use common::{EXIT_TIMEOUT, Proc, shm_config, spawn_sim, unique_instance};
 use eha_hal::conformance::{self, Harness, Outcome};
 use eha_hal::pacing::RigPacing;
 use eha_hal::shm::{ShmMode, ShmRig};
@@ -95,7 +95,7 @@ fn shm_rig_in_lockstep_conforms() {
         &["safe_state_on_shutdown", "enable_output", "estop_input"],
     );
     for mut sim in h.sims {
-        assert!(sim.wait_exit().success());
+        assert!(sim.wait_exit(EXIT_TIMEOUT).success());
     }
 }
 
@@ -167,5 +167,5 @@ fn shm_rig_has_the_simulators_period_semantics() {
     let mut sim = spawn_sim(&instance, "lockstep", &[]);
     let mut rig = ShmRig::connect(shm_config(&instance, ShmMode::Lockstep)).unwrap();
     simulator_lockstep_semantics(&mut rig);
-    assert!(sim.wait_exit().success());
+    assert!(sim.wait_exit(EXIT_TIMEOUT).success());
 }

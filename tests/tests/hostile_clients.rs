@@ -11,13 +11,14 @@ use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, Stdio};
+use std::process::Command as Process;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use eha_daemon::control_plane::protocol::{self, ErrorKind};
-use eha_daemon::control_plane::{Client, ClientError, Command};
+use eha_daemon::control_plane::protocol::{self, ReplyErrorKind};
+use eha_daemon::control_plane::{Client, ClientError, OperatorCommand};
+use eha_tests::ChildGuard;
 use harness::{Daemon, Options, PATIENCE, as_user, ehactl_cmd, is_root, start, stderr, stdout};
 
 const OPERATOR_GID: u32 = 47_031;
@@ -123,7 +124,7 @@ fn requests_stuck_on_fifos_never_block_the_estop_or_status() {
         c.set_read_timeout(Some(PATIENCE)).unwrap();
         BufReader::new(&mut c).read_line(&mut line).unwrap();
         let e = refusal(protocol::parse_reply(line.trim_end()).unwrap());
-        assert_eq!(e.kind, ErrorKind::BadRequest, "{e:?}");
+        assert_eq!(e.kind, ReplyErrorKind::BadRequest, "{e:?}");
         assert!(
             e.message.contains("FIFO") || e.message.contains("beneath"),
             "{}",
@@ -220,13 +221,13 @@ fn sine_frequencies_beyond_what_the_loop_and_the_piston_allow_are_refused() {
 fn duplicate_keys_never_arm_the_rig() {
     let d = start(&Options::default());
     let e = refusal(ask(&d, r#"{"v":1,"cmd":"status","cmd":"arm"}"#));
-    assert_eq!(e.kind, ErrorKind::Malformed);
+    assert_eq!(e.kind, ReplyErrorKind::Malformed);
     assert!(e.message.contains("duplicate key `cmd`"), "{}", e.message);
     assert_eq!(lifecycle(&d), "inactive");
 }
 
 /// Python holding `n` connections to `socket` as `uid`, until killed.
-fn hold_connections(socket: &Path, uid: u32, n: usize) -> Child {
+fn hold_connections(socket: &Path, uid: u32, n: usize) -> ChildGuard {
     let script = "import socket,sys,time\n\
         ss=[]\n\
         for _ in range(int(sys.argv[2])):\n\
@@ -234,17 +235,10 @@ fn hold_connections(socket: &Path, uid: u32, n: usize) -> Child {
         print('held', flush=True)\n\
         time.sleep(600)\n";
     let mut cmd = Process::new("/usr/bin/python3");
-    cmd.args(["-c", script])
-        .arg(socket)
-        .arg(n.to_string())
-        .stdout(Stdio::piped());
+    cmd.args(["-c", script]).arg(socket).arg(n.to_string());
     as_user(&mut cmd, uid, uid, &[]);
-    let mut child = cmd.spawn().expect("python3 runs");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert_eq!(line.trim(), "held");
+    let mut child = ChildGuard::spawn_with_lines(&mut cmd);
+    assert_eq!(child.next_line(PATIENCE).trim(), "held");
     child
 }
 
@@ -256,7 +250,7 @@ fn outsiders_cannot_fill_the_socket_and_idle_connections_close() {
         return; // needs other uids
     }
     let (d, _files) = daemon_with_dirs(Some(2));
-    let mut holders: Vec<Child> = (0..4)
+    let mut holders: Vec<ChildGuard> = (0..4)
         .map(|i| hold_connections(&d.socket, 48_200 + i, 16))
         .collect();
     let mut op = ehactl_cmd(&d.socket, &["estop"]);
@@ -269,15 +263,12 @@ fn outsiders_cannot_fill_the_socket_and_idle_connections_close() {
     as_user(&mut more, 48_200, 48_200, &[]);
     let e = stderr(&more.output().unwrap());
     assert!(e.contains("busy") && !e.contains("Broken pipe"), "{e}");
-    for h in &mut holders {
-        let _ = h.kill();
-        let _ = h.wait();
-    }
+    holders.clear(); // killed and reaped
     // A connection that says nothing is closed with a reason.
     let mut c = Client::connect(&d.socket, Some(PATIENCE)).unwrap();
     let line = c.read_line().unwrap().expect("a reason before the close");
     let e = refusal(protocol::parse_reply(line.trim_end()).unwrap());
-    assert_eq!(e.kind, ErrorKind::Timeout);
+    assert_eq!(e.kind, ReplyErrorKind::Timeout);
     assert_eq!(c.read_line().unwrap(), None);
 }
 
@@ -299,16 +290,12 @@ fn ehactl_does_not_trust_a_server_of_another_user() {
         \x20   except OSError: pass\n\
         \x20   c.close()\n";
     let mut cmd = Process::new("/usr/bin/python3");
-    cmd.args(["-c", script]).arg(&socket).stdout(Stdio::piped());
+    cmd.args(["-c", script]).arg(&socket);
     as_user(&mut cmd, 48_300, 48_300, &[]);
-    let mut fake = cmd.spawn().unwrap();
-    let mut line = String::new();
-    BufReader::new(fake.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut fake = ChildGuard::spawn_with_lines(&mut cmd);
+    fake.next_line(PATIENCE);
     let o = ehactl_cmd(&socket, &["estop"]).output().unwrap();
-    let _ = fake.kill();
-    let _ = fake.wait();
+    drop(fake); // killed and reaped
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("uid 48300"), "{}", stderr(&o));
     assert!(!stdout(&o).contains("e-stop latched"));
@@ -381,10 +368,10 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
         .collect();
     let mut operator = d.client();
     for round in 0..10 {
-        operator.call(&Command::Arm).unwrap();
-        let done = operator.call(&Command::Estop).unwrap();
+        operator.call(&OperatorCommand::Arm).unwrap();
+        let done = operator.call(&OperatorCommand::Estop).unwrap();
         let requested = done["requested_at_tick"].as_u64().expect("stamped");
-        let s = operator.call(&Command::Status).unwrap();
+        let s = operator.call(&OperatorCommand::Status).unwrap();
         let trip = &s["trip"];
         assert_eq!(trip["reason"], "e_stop", "round {round}: {s}");
         let safe = trip["safe_at_tick"].as_u64().unwrap();
@@ -392,7 +379,7 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
             safe <= requested + 2,
             "round {round}: e-stop read at period {requested}, safe only at {safe}"
         );
-        operator.call(&Command::Reset).unwrap();
+        operator.call(&OperatorCommand::Reset).unwrap();
     }
     stop.store(true, Ordering::Relaxed);
     for t in threads {
@@ -401,7 +388,7 @@ fn an_operators_estop_lands_within_two_periods_under_hostile_clients() {
     // The loop ran throughout and still answers.
     let beat = d.status()["heartbeat"].as_u64().unwrap();
     d.wait_heartbeat_past(beat);
-    match Client::connect(&d.socket, Some(PATIENCE)).map(|mut c| c.call(&Command::Hello)) {
+    match Client::connect(&d.socket, Some(PATIENCE)).map(|mut c| c.call(&OperatorCommand::Hello)) {
         Ok(Ok(_)) => {}
         Ok(Err(ClientError::Refused(e))) => panic!("{e}"),
         other => panic!("{other:?}"),
