@@ -243,7 +243,7 @@ impl Daemon {
                 return s;
             }
             if Instant::now() > end {
-                let _ = self.child.kill();
+                let _ = std::process::Child::kill(&mut self.child);
                 panic!("ehad serve did not exit:\n{}", self.log_text());
             }
             std::thread::sleep(Duration::from_millis(10));
