@@ -227,15 +227,26 @@ impl Daemon {
             .expect("ehactl runs")
     }
 
-    /// Waits for the heartbeat to pass `beat` (the loop is running).
+    /// Waits for the heartbeat to pass `beat`. Fails only when the loop stops: a lockstep
+    /// loop's pace is the machine's (a loaded 2-core CI machine ran one at about 1 period
+    /// per ms, 100 times slower than an idle one), so the patience is for progress, not for
+    /// reaching `beat`.
     pub fn wait_heartbeat_past(&self, beat: u64) -> u64 {
-        let end = Instant::now() + PATIENCE;
+        let mut last = self.status()["heartbeat"].as_u64().unwrap();
+        let mut progress = Instant::now();
         loop {
             let h = self.status()["heartbeat"].as_u64().unwrap();
             if h > beat {
                 return h;
             }
-            assert!(Instant::now() < end, "heartbeat stuck at {h}");
+            if h != last {
+                last = h;
+                progress = Instant::now();
+            }
+            assert!(
+                progress.elapsed() < PATIENCE,
+                "heartbeat stuck at {h} for {PATIENCE:?}"
+            );
             std::thread::sleep(Duration::from_millis(2));
         }
     }
