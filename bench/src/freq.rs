@@ -1,6 +1,6 @@
 //! Frequency response from a stepped-sine run: a least-squares sine fit of x_true and of r over
 //! the measured periods of each segment, their amplitude ratio and phase difference, and the
-//! -3 dB bandwidth (PLANT.md section 4, Fig. 4.7).
+//! -3 dB bandwidth (docs/plant.md §7, Fig. 4.7).
 
 use std::f64::consts::PI;
 

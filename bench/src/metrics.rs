@@ -1,11 +1,11 @@
-//! Tracking metrics of one run (PLANT.md section 4), computed from its recording.
+//! Tracking metrics of one run (docs/plant.md §7), computed from its recording.
 
 use eha_control::metrics::{TrackingMetrics, settling_time};
 use serde::Serialize;
 
 use crate::series::Series;
 
-/// The PLANT.md section 4 figures of a run.
+/// The docs/plant.md §7 figures of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Tracking {
     /// sqrt(sum e_k^2) [m].
@@ -23,7 +23,7 @@ pub struct Tracking {
     pub settle_from: Option<f64>,
     /// Half-width of the settling band [m].
     pub settle_band: f64,
-    /// max |u| the controller commanded, before the saturation [V] (PLANT.md section 4).
+    /// max |u| the controller commanded, before the saturation [V] (docs/plant.md §7).
     pub max_abs_u_commanded: f64,
     /// max |u| applied (written after the saturation) [V]: at most the limit.
     pub max_abs_u_applied: f64,

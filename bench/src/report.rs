@@ -157,7 +157,7 @@ fn freq_checks(s: &ScenarioResult, out: &mut Vec<ThesisCheck>) {
 
 /// The thesis plots its control signals (Figs 4.1-4.6 (c)) on +/-10 V axes, the DAC's range:
 /// what reaches the pump is saturated there. Ours: the applied maximum (at most the limit) and,
-/// next to it, what each controller commanded before the saturation (PLANT.md section 4).
+/// next to it, what each controller commanded before the saturation (docs/plant.md §7).
 fn command_check(s: &ScenarioResult, max_volts: f64, figs: &str) -> Option<ThesisCheck> {
     let rows: Vec<_> = measured(s).collect();
     if rows.is_empty() {
@@ -375,7 +375,7 @@ pub fn markdown(c: &Comparison) -> String {
     let _ = writeln!(
         md,
         "Errors are e = r - x_true at every 1 ms sample (the simulator's true position). The \
-         thesis's \"2-norm\" behaves like the RMS column (PLANT.md 4). Sensor noise of the \
+         thesis's \"2-norm\" behaves like the RMS column (docs/plant.md §7). Sensor noise of the \
          `d4_noise` scenario: uniform +/-{:.1} um. The thesis's \"+/-0.004\" (D.7) has no unit and \
          cannot be metres (4 mm on a 20 mm move); +/-10 um is the noise floor of a good analogue \
          transducer on the 0.12 m stroke (about 0.01 % of full scale), 100 counts of the 0.1 um \

@@ -1,4 +1,4 @@
-//! The scenarios of the comparison (PLANT.md sections 3 and 4, thesis Ch. 4 and App. D): which
+//! The scenarios of the comparison (docs/plant.md §6 and §7, thesis Ch. 4 and App. D): which
 //! reference, plant and sensor each run uses, and how its metrics are read.
 
 use eha_config::{Config, NoiseKind, ReferenceConfig, SimMode};

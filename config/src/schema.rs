@@ -44,7 +44,7 @@ pub struct Config {
     pub supervisor: SupervisorConfig,
 }
 
-/// PLANT.md 1.1 and the truth-model options of 1.2.
+/// docs/plant.md §2.1 and the truth-model options of §3.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
@@ -305,7 +305,7 @@ pub struct H2Config {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SmcModel {
-    /// Exact zero-order hold (PLANT.md 1.3).
+    /// Exact zero-order hold (docs/plant.md §4.4).
     Zoh,
     /// The printed forward-Euler model (D.5)-(D.8).
     Euler,
@@ -336,7 +336,8 @@ pub struct SmcConfig {
     pub q: f64,
     /// `eps` [units of S per second], > 0.
     pub epsilon: f64,
-    /// Use the desired state at k+1 (PLANT.md 1.3); `false` is (D.26) as printed.
+    /// Use the desired state at k+1 (docs/thesis-inconsistencies.md §11); `false` is (D.26) as
+    /// printed.
     pub feedforward: bool,
     /// How the friction uncertainty is bounded in the reaching law.
     pub uncertainty: SmcUncertainty,
@@ -353,7 +354,7 @@ pub struct EstimatorConfig {
     pub r: Option<f64>,
 }
 
-/// The reference signal (PLANT.md section 3).
+/// The reference signal (docs/plant.md §6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ReferenceConfig {
@@ -619,7 +620,7 @@ impl Config {
         }
     }
 
-    /// The simulated rig's truth model (PLANT.md 1.2).
+    /// The simulated rig's truth model (docs/plant.md §3).
     pub fn truth_config(&self) -> TruthConfig {
         let p = &self.plant;
         TruthConfig {

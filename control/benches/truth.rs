@@ -1,4 +1,4 @@
-//! Speed of the truth plant alone (PLANT.md 1.2: RK4, 20 sub-steps per 1 ms period).
+//! Speed of the truth plant alone (docs/plant.md §3.4: RK4, 20 sub-steps per 1 ms period).
 //!
 //! Criterion's throughput is in simulated control periods per second: 1000 elem/s is real
 //! time, so "x real time" = thrpt / 1000. With `--bench` a plain timing over 20 simulated

@@ -1,4 +1,4 @@
-//! Tracking metrics of a run (PLANT.md section 4) and a percentile helper for timing statistics.
+//! Tracking metrics of a run (docs/plant.md §7) and a percentile helper for timing statistics.
 //!
 //! `e_k = r_k - x_k` at every control sample. The thesis's "2-norm" (0.0012 for its RSMC on the
 //! 0.02 m D.4 reference) behaves like the RMS, not like `sqrt(sum e^2)`: both are reported.
@@ -30,7 +30,7 @@ impl TrackingMetrics {
     }
 
     /// Adds one sample: tracking error `e` [m]; the controller's command `u_commanded` [V]
-    /// before the saturation (what PLANT.md section 4 asks for as "max |u| commanded") and
+    /// before the saturation (what docs/plant.md §7 asks for as "max |u| commanded") and
     /// `u_applied` [V], the command written after the saturation and the other limits; whether
     /// the command was saturated.
     pub fn push(&mut self, e: f64, u_commanded: f64, u_applied: f64, saturated: bool) {

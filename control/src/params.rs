@@ -1,4 +1,4 @@
-//! EHA parameters (PLANT.md 1.1) and the quantities derived from them.
+//! EHA parameters (docs/plant.md §2) and the quantities derived from them.
 //!
 //! V0 and Kv are not typed in: the thesis prints only the discrete entries A(3,2) and B(3) of
 //! the Appendix D model, so both are backed out of those printed numbers here.
@@ -56,7 +56,7 @@ pub struct EhaParams {
 }
 
 impl EhaParams {
-    /// The thesis's values (PLANT.md 1.1); a1 and a3 are the documented estimates.
+    /// The thesis's values (docs/plant.md §2.1); a1 and a3 are the documented estimates.
     pub const THESIS: EhaParams = EhaParams {
         mass: 20.0,
         piston_area: 5.05e-4,
@@ -172,7 +172,7 @@ impl EhaParams {
             .sqrt()
     }
 
-    /// Ideal velocity feedforward gain Ap / (Dp Kv) [V per m/s] (PLANT.md 1.3).
+    /// Ideal velocity feedforward gain Ap / (Dp Kv) [V per m/s] (docs/plant.md §2.2).
     pub fn velocity_feedforward_gain(&self) -> f64 {
         self.piston_area / (self.pump_displacement * self.kv())
     }

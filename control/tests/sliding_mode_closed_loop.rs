@@ -1,7 +1,7 @@
-//! The run-time sliding-mode law in closed loop with the truth plant (PLANT.md 1.2, RK4 with
+//! The run-time sliding-mode law in closed loop with the truth plant (docs/plant.md §3, RK4 with
 //! 20 sub-steps) and the EKF, run as the daemon's loop runs it: 1 kHz, encoder quantised to
 //! 0.1 um, EKF update with the previous command, command clamped to +/-10 V, error
-//! `e = r - x_true` at every sample (PLANT.md 4).
+//! `e = r - x_true` at every sample (docs/plant.md §7).
 //!
 //! `cargo test -p eha-control --test sliding_mode_closed_loop -- --nocapture` prints the
 //! figures of every variant.
@@ -21,7 +21,7 @@ const RESOLUTION: f64 = 1e-7;
 const MAX_VOLTS: f64 = 10.0;
 
 /// The thesis's experimental "2-norm" of its RSMC on the 0.02 m D.4 reference, which behaves
-/// like an RMS (PLANT.md 4).
+/// like an RMS (docs/plant.md §7).
 const THESIS_D4_RMS: f64 = 1.2e-3;
 
 /// The LQR surface of the Wang 2008-style baseline (eha-synth --method smc-lqr, ZOH model,
@@ -190,8 +190,8 @@ fn figures_of_every_variant() {
                     report(&format!("{name} {ff_label} {unc:?}"), &m);
                     rms[i] = m.rms();
                 }
-                // PLANT.md 1.3: (D.26) as printed lacks the reference feedforward; with the
-                // desired state at k+1 every variant tracks better.
+                // docs/thesis-inconsistencies.md §11: (D.26) as printed lacks the reference
+                // feedforward; with the desired state at k+1 every variant tracks better.
                 for i in 0..3 {
                     assert!(rms[i] < rms[i + 3], "{name} {ref_label}: {rms:?}");
                 }

@@ -1,4 +1,4 @@
-//! The fixed-rate control loop (ARCHITECTURE.md, "One control period").
+//! The fixed-rate control loop (docs/architecture.md §3, "One control period").
 //!
 //! Runs on its own thread and owns the rig while it runs. Inside a period it does not
 //! allocate, lock, log or block on anything but the HAL: errors leave the loop as plain

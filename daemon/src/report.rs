@@ -1,4 +1,4 @@
-//! The end-of-run report: tracking metrics (PLANT.md section 4) and loop timing, as a table
+//! The end-of-run report: tracking metrics (docs/plant.md §7) and loop timing, as a table
 //! for the terminal and as JSON next to the recording.
 
 use std::fmt;
@@ -45,7 +45,7 @@ pub struct Tracking {
     pub settling_band: f64,
     /// Last time |e| left the band [s]; None if it never entered it for good.
     pub settling_time: Option<f64>,
-    /// max |u| the controllers commanded, before the saturation [V] (PLANT.md section 4's
+    /// max |u| the controllers commanded, before the saturation [V] (docs/plant.md §7's
     /// "max |u| commanded"; above the +/-10 V limit when a controller asks more than the pump
     /// can take).
     pub max_abs_u_commanded: f64,
@@ -400,8 +400,8 @@ mod tests {
         std::iter::from_fn(|| rx.pop().ok()).collect()
     }
 
-    /// PLANT.md section 4 asks for max |u| as commanded. D.4 at 0.02 m peaks at 0.2 m/s, 1.46 x
-    /// the 0.137 m/s the pump gives at 10 V (PLANT.md section 3), so every controller saturates
+    /// docs/plant.md §7 asks for max |u| as commanded. D.4 at 0.02 m peaks at 0.2 m/s, 1.46 x
+    /// the 0.137 m/s the pump gives at 10 V (docs/plant.md §6), so every controller saturates
     /// on it: the commanded figure must exceed the 10 V limit while the applied one stays at it
     /// (the independent check: RSMC 11.7 V, the thesis PI+FF 22.9 V). Both figures are
     /// also recomputed here straight from the records.

@@ -1,5 +1,5 @@
 //! The pump command's digital-to-analogue converter: bipolar, `bits` wide over
-//! +/- `max_volts` (PLANT.md 1.2: 16 bits over +/- 10 V), as the PCI-DAS1602/16 in offset
+//! +/- `max_volts` (docs/plant.md §3.6: 16 bits over +/- 10 V), as the PCI-DAS1602/16 in offset
 //! binary: code c in [-2^(bits-1), 2^(bits-1) - 1] gives c * LSB with LSB = 2 max / 2^bits.
 //! Zero volts is a code, so a zero command is exactly zero; full positive scale is one LSB short.
 

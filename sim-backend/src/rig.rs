@@ -1,5 +1,5 @@
 //! [`SimRig`]: the deterministic simulated rig, independent of any transport. The truth
-//! plant (PLANT.md 1.2) behind a DAC on its input and an encoder on its output.
+//! plant (docs/plant.md §3) behind a DAC on its input and an encoder on its output.
 
 use eha_control::model::truth::{TruthConfig, TruthError, TruthPlant};
 use eha_hal::msg::{SAMPLE_VALID, SampleMsg, TruthMsg};
@@ -50,7 +50,7 @@ impl SimRigConfig {
 
 impl Default for SimRigConfig {
     /// The thesis plant at 1 kHz, a 0.1 um encoder without noise or delay, a 16-bit DAC over
-    /// +/- 10 V (PLANT.md 1.2).
+    /// +/- 10 V (docs/plant.md §3.6).
     fn default() -> Self {
         Self {
             truth: TruthConfig::default(),

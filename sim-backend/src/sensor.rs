@@ -1,4 +1,4 @@
-//! The position sensor of the simulated rig (PLANT.md 1.2): a Gurley LE18-style linear
+//! The position sensor of the simulated rig (docs/plant.md §3.6): a Gurley LE18-style linear
 //! encoder read by a quadrature counter. Position is counted from x = 0 at the reference
 //! mark, `counts = round((x + n) / resolution)` with optional additive noise n, and the
 //! reading may reach the daemon a whole number of periods late.

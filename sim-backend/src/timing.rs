@@ -1,5 +1,6 @@
 //! An absolute-time periodic clock on CLOCK_MONOTONIC: `clock_nanosleep(TIMER_ABSTIME)` to
-//! each deadline, so sleeping never accumulates drift (ARCHITECTURE.md: never sleep relative).
+//! each deadline, so sleeping never accumulates drift (docs/architecture.md §4: never sleep
+//! relative).
 
 const NS_PER_S: i64 = 1_000_000_000;
 

@@ -6,8 +6,8 @@ mod common;
 use std::time::Duration;
 
 use common::{EXIT_TIMEOUT, shm_config, spawn_sim, unique_instance};
-use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::pacing::RigPacing;
+use eha_hal::shm::{ShmMode, ShmRig};
 use eha_hal::{Actuator, Lifecycle, PositionSensor, TruthTap};
 use eha_test_support::{CountingAllocator, count_allocations};
 

@@ -79,7 +79,7 @@ pub struct Limits {
     /// The configured limits, `overrun_burst` clamped to 1..=[`MAX_OVERRUN_BURST`] (a valid
     /// configuration is already inside).
     pub config: SupervisorConfig,
-    /// The pump's top speed Dp Kv u_max / Ap [m/s] (PLANT.md 1.1).
+    /// The pump's top speed Dp Kv u_max / Ap [m/s] (docs/plant.md §2.2).
     pub max_speed: f64,
     /// Largest position step per plant period before it is a jump [m]:
     /// `jump_speed_factor` x `max_speed` x Ts.

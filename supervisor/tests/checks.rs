@@ -82,7 +82,7 @@ impl Rig {
 #[test]
 fn limits_come_from_the_configuration() {
     let l = limits();
-    // 3 x Dp Kv 10 V / Ap = 3 x 0.137 m/s over 1 ms (PLANT.md 1.1).
+    // 3 x Dp Kv 10 V / Ap = 3 x 0.137 m/s over 1 ms (docs/plant.md §2.2).
     assert!((l.max_speed - 0.137).abs() < 1e-3, "{}", l.max_speed);
     assert!((l.max_step_per_period - 3.0 * l.max_speed * 1e-3).abs() < 1e-15);
     assert_eq!(l.saturation_periods, 500);
@@ -568,7 +568,7 @@ fn every_reason_has_a_name_and_its_protocol_spelling() {
     assert_eq!(state(SupervisorState::Fault), "\"fault\"");
 }
 
-/// The frozen-reading check's premise on the simulated rig (the truth plant of PLANT.md 1.2
+/// The frozen-reading check's premise on the simulated rig (the truth plant of docs/plant.md §3
 /// with the 0.1 um encoder): `frozen_min_volts` from rest changes the reading within a third
 /// of `frozen_periods`, so a reading unchanged for `frozen_periods` under that command is the
 /// counter, not the piston. Also with the +/-10 % friction drift of D.2.2.

@@ -58,7 +58,7 @@ fn rsmc_meets_the_thesis_two_norm_on_d4_and_beats_wang() {
         &["rsmc", "wang_smc"],
     ))
     .unwrap();
-    // D.5: 0.0012 m for the RSMC on the 0.02 m D.4 reference, an RMS (PLANT.md 4).
+    // D.5: 0.0012 m for the RSMC on the 0.02 m D.4 reference, an RMS (docs/plant.md §7).
     let (r, w) = (rms(&c, "d4", "rsmc"), rms(&c, "d4", "wang_smc"));
     assert!(r <= 1.2e-3, "RSMC RMS {r} m above the thesis's 0.0012 m");
     assert!(r < w, "RSMC {r} m does not beat Wang 2008 {w} m");

@@ -35,9 +35,10 @@ pub struct HinfPiFfGains {
 impl HinfPiFfGains {
     /// The thesis's CCL result `K = [2428.6 20.2 2.8e4]` (C.4) with G = 1.
     ///
-    /// Note the sign (PLANT.md 1.3): `Kff G (r_{k-1} - r_k) = -Kff G Ts dr/dt`, so with G > 0
-    /// the printed Kff = +2.8e4 is *negative* velocity feedforward (-28 V per m/s at Ts = 1 ms),
-    /// where the ideal one is +73.1 V per m/s.
+    /// Note the sign (docs/thesis-inconsistencies.md §7):
+    /// `Kff G (r_{k-1} - r_k) = -Kff G Ts dr/dt`, so with G > 0 the printed Kff = +2.8e4 is
+    /// *negative* velocity feedforward (-28 V per m/s at Ts = 1 ms), where the ideal one is +73.1 V
+    /// per m/s.
     pub const THESIS: HinfPiFfGains = HinfPiFfGains {
         kp: 2428.6,
         ki: 20.2,

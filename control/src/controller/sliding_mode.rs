@@ -10,7 +10,7 @@
 //! S(k)  = Cbar J (x(k) - x_d(k))                                                   (D.16)
 //! u(k)  = -B2^-1 [ Cbar J A x(k) - m(k) - (1 - Ts q) S(k) + eps Ts sgn(S(k))
 //!                  + (alpha0 + beta0) + (alpha_d + beta_d) sgn(S(k)) ]             (D.26)
-//! m(k)  = Cbar J x_d(k+1)     with feedforward (PLANT.md 1.3)
+//! m(k)  = Cbar J x_d(k+1)     with feedforward (docs/thesis-inconsistencies.md §11)
 //!       = Cbar J A x_d(k)     without: (D.26) as printed, Cbar Abar ze = Cbar J A (x - x_d)
 //! beta0 = B2 df(x(k))         nominal friction input of (D.10), in every variant
 //! PerStep:  alpha0 = 0, alpha_d = |Cbar J G| |H1 x(k)|                             (D.28)
@@ -31,13 +31,14 @@
 //! ```
 //!
 //! (D.31) is the case `rho = 0`; the printed law keeps `rho`, which on a moving reference is
-//! the whole velocity feedforward (about 73 V per m/s): PLANT.md 1.3.
+//! the whole velocity feedforward (about 73 V per m/s): docs/thesis-inconsistencies.md §11.
 //!
 //! **Sign convention.** (D.15) writes `z1e = z1d - z1`, but (D.30), `Delta S = Cbar (Abar +
 //! Delta Abar) ze(k) + B2 [u + df] - Cbar ze(k)`, from which (D.26) gives (D.31), holds only for
 //! `ze = z - zd` (with `zd - z` the input enters with `-B2` and the printed law would drive S
-//! away from zero). We follow (D.30)/(D.26), as PLANT.md 1.3 does: `e = x - x_d`, so `S > 0`
-//! when the piston is ahead of the desired state (the metrics' `r - x` has the other sign).
+//! away from zero). We follow (D.30)/(D.26), as docs/thesis-inconsistencies.md §10 does:
+//! `e = x - x_d`, so `S > 0` when the piston is ahead of the desired state (the metrics' `r - x`
+//! has the other sign).
 //!
 //! **alpha on x, not ze.** The thesis takes (D.28) on `ze` because it assumes the desired
 //! state obeys the uncertain model too; in the plant the change of a2 multiplies the piston's
@@ -82,14 +83,15 @@ pub struct SlidingModeSettings {
     pub q: f64,
     /// `eps` of (D.26) [units of S per second], `> 0`; the thesis (D.41) has 5.
     pub epsilon: f64,
-    /// `true`: desired state at k+1 (PLANT.md 1.3); `false`: (D.26) as printed.
+    /// `true`: desired state at k+1 (docs/thesis-inconsistencies.md §11); `false`: (D.26) as
+    /// printed.
     pub feedforward: bool,
     pub uncertainty: SlidingUncertainty,
 }
 
 impl SlidingModeSettings {
     /// The thesis's RSMC (D.40)-(D.41), `C = [1378.1 170.3]`, `q = 100`, `eps = 5`, with
-    /// per-step bounds, on the exact ZOH model and with feedforward (PLANT.md 1.3).
+    /// per-step bounds, on the exact ZOH model and with feedforward (docs/controllers.md §3.1).
     pub const THESIS_RSMC: SlidingModeSettings = SlidingModeSettings {
         surface: [1378.1, 170.3],
         model: DesignModel::Zoh,
@@ -214,7 +216,7 @@ impl SlidingMode {
             return None;
         }
         let s = self.s.dot(&(x - xd)); // (D.16)
-        // Cbar zd(k+1) (PLANT.md 1.3), or Cbar Abar zd(k) as in (D.26).
+        // Cbar zd(k+1) (docs/thesis-inconsistencies.md §11), or Cbar Abar zd(k) as in (D.26).
         let desired = if ff {
             self.s.dot(&xd_next)
         } else {

@@ -14,7 +14,7 @@
 //! | RMS error (after 0.2 s)                        | exact ZOH   | printed Euler |
 //! |------------------------------------------------|-------------|---------------|
 //! | velocity, analytic trajectory [m/s]            | 3.7e-5      | 1.47e-4       |
-//! | velocity, truth plant (PLANT.md 1.2) [m/s]     | 5.1e-5      | 1.75e-4       |
+//! | velocity, truth plant (docs/plant.md §3) [m/s]     | 5.1e-5      | 1.75e-4       |
 //! | acceleration, truth plant [m/s^2]              | 0.062       | 0.110         |
 //!
 //! Against the truth plant the largest errors of either filter come at velocity reversals (up
@@ -458,7 +458,7 @@ mod tests {
         summarise(&errors)
     }
 
-    /// The truth plant (PLANT.md 1.2: pressures, check valves, RK4 x 20) tracking the cosine
+    /// The truth plant (docs/plant.md §3: pressures, check valves, RK4 x 20) tracking the cosine
     /// under `tracking_command` of its *true* state, so that every filter sees the same data.
     /// 3 s; errors after 0.2 s.
     fn run_against_truth(ekf: &mut Ekf) -> ErrorSummary {

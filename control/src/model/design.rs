@@ -1,11 +1,12 @@
-//! Linear design models of the EHA (PLANT.md 1.3), all computed from [`EhaParams`].
+//! Linear design models of the EHA (docs/plant.md §4), all computed from [`EhaParams`].
 //!
 //! States `x = [x, v, a]` (position, velocity, acceleration of the load), input in volts,
 //! output `y = x` (`Cd = [1 0 0]`).
 //!
 //! - Appendix C, (C.5)-(C.8): the printed Ad uses `beta/(M V0)` where its own derivation gives
-//!   `2 beta/(M V0)`; we use `V0/2` in the printed formula (PLANT.md 1.3), `K_LCP + Lie/2 = CT`
-//!   and `B = eta`, so that C and D describe the same hydraulics (279.7 rad/s, B = 1.07 per volt).
+//!   `2 beta/(M V0)`; we use `V0/2` in the printed formula (docs/thesis-inconsistencies.md §4),
+//!   `K_LCP + Lie/2 = CT` and `B = eta`, so that C and D describe the same hydraulics (279.7 rad/s,
+//!   B = 1.07 per volt).
 //! - Appendix D, (D.7)/(D.10): the linear part of the nonlinear model, its Euler form being the
 //!   printed `A = [1 Ts 0; 0 1 Ts; 0 -78.10 1.07]`, `B = [0 0 1.07]'`, and the friction
 //!   uncertainty `Delta A = G D H1` of (D.11)-(D.12).
@@ -213,8 +214,8 @@ fn third_order(a32: f64, a33: f64, b3: f64) -> ContinuousModel {
     }
 }
 
-/// Continuous Appendix C model behind (C.8), with `V0/2` in the printed formula (PLANT.md 1.3):
-/// `a' = -2 beta (Ap^2 + eta CT)/(M V0) v - (2 beta M CT + eta V0)/(M V0) a
+/// Continuous Appendix C model behind (C.8), with `V0/2` in the printed formula (docs/plant.md
+/// §4.1): `a' = -2 beta (Ap^2 + eta CT)/(M V0) v - (2 beta M CT + eta V0)/(M V0) a
 ///       + 2 beta Ap Dp Kv/(M V0) u`.
 #[allow(non_snake_case)]
 pub fn appendix_c_continuous(p: &EhaParams) -> Result<ContinuousModel, DesignError> {
@@ -449,7 +450,7 @@ mod tests {
         // 1 - Ts (2 beta CT / V0 + eta / M) = 1 - 0.001 (3.067 + 38).
         assert_relative_eq!(m.a[(2, 2)], 0.95893, max_relative = 1e-5);
         assert_eq!(four(m.spectral_radius()), 1.0185);
-        // Continuous natural frequency: sqrt(-a32) ~ 279.7 rad/s (PLANT.md 1.1).
+        // Continuous natural frequency: sqrt(-a32) ~ 279.7 rad/s (docs/plant.md §2.2).
         let c = appendix_c_continuous(&p()).unwrap();
         assert_relative_eq!((-c.a[(2, 1)]).sqrt(), 279.7, max_relative = 2e-3);
     }

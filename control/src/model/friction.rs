@@ -1,5 +1,5 @@
 //! Nonlinear friction of the EHA, (D.4), and the slow drift of its coefficients that stands for
-//! the friction uncertainty of D.2.2 (PLANT.md 1.2).
+//! the friction uncertainty of D.2.2 (docs/plant.md §3.2).
 //!
 //! (D.4): `Ff = a1 v^2 + a2 v + a3` for v > 0 and `-a1 v^2 + a2 v - a3` for v < 0, that is
 //! `Ff = a2 v + sgn(v) (a1 v^2 + a3)`.
@@ -11,7 +11,7 @@ use thiserror::Error;
 use crate::EhaParams;
 
 /// Velocity scale of the regularised sign, `sgn(v) ~ tanh(v / SGN_REGULARISATION)` [m/s]
-/// (PLANT.md 1.1). The simulator uses it so that the right-hand side stays smooth for RK4.
+/// (docs/plant.md §2.3). The simulator uses it so that the right-hand side stays smooth for RK4.
 pub const SGN_REGULARISATION: f64 = 1e-4;
 
 /// `tanh(v / 1e-4)`: the smooth sign used by the truth model.
@@ -81,7 +81,7 @@ pub struct FrictionDriftError {
     pub expected: &'static str,
 }
 
-/// Slow sinusoidal drift of the friction coefficients (PLANT.md 1.2):
+/// Slow sinusoidal drift of the friction coefficients (docs/plant.md §3.2):
 /// `a_i(t) = a_i (1 + amplitude sin(2 pi f_i t + phi_i))` for (a1, a2, a3).
 ///
 /// The thesis bounds the variation at 10 % (D.2.2), so `amplitude = 0.1` is the uncertain plant
@@ -97,7 +97,8 @@ pub struct FrictionDrift {
 }
 
 impl Default for FrictionDrift {
-    /// No drift, with the frequencies and phases of PLANT.md 1.2 ready for a non-zero amplitude.
+    /// No drift, with the frequencies and phases of docs/plant.md §3.2 ready for a non-zero
+    /// amplitude.
     fn default() -> Self {
         Self {
             amplitude: 0.0,
@@ -177,7 +178,7 @@ mod tests {
 
     #[test]
     fn d4_matches_plant_md_curve_points() {
-        // PLANT.md 1.1: F(0+) = 29 N, minimum 10.7 N at 0.025 m/s, 45.6 N at 0.06 m/s.
+        // docs/plant.md §2.3: F(0+) = 29 N, minimum 10.7 N at 0.025 m/s, 45.6 N at 0.06 m/s.
         let c = FrictionCoefficients::from_params(&EhaParams::THESIS);
         assert_relative_eq!(c.force(1e-12), 29.0, max_relative = 1e-6);
         assert_relative_eq!(c.force(0.025), 10.7, max_relative = 5e-3);

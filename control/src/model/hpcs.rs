@@ -1,4 +1,4 @@
-//! The valve-controlled hydraulic positioning system of Appendix B (PLANT.md section 2).
+//! The valve-controlled hydraulic positioning system of Appendix B (docs/plant.md §5).
 //!
 //! - Plant (B.1): `G(s) = 422000 / (s^3 + 141 s^2 + 12100 s)`, volts to volts, realised as
 //!   `Ap = [[-141, -12100, 0], [1, 0, 0], [0, 1, 0]]`, `Bp = e1`, `Cp = [0 0 422000]`.
@@ -46,7 +46,7 @@ pub struct HpcsParams {
 }
 
 impl HpcsParams {
-    /// Appendix B as printed (PLANT.md section 2).
+    /// Appendix B as printed (docs/plant.md §5.1).
     pub const THESIS: HpcsParams = HpcsParams {
         gain: PLANT_GAIN,
         damping: PLANT_DAMPING,
@@ -86,7 +86,7 @@ pub fn plant() -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
     plant_of(&HpcsParams::THESIS)
 }
 
-/// The plant of `p` in the realisation of PLANT.md section 2.
+/// The plant of `p` in the realisation of docs/plant.md §5.1.
 #[rustfmt::skip]
 fn plant_of(p: &HpcsParams) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
     (

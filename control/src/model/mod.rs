@@ -1,5 +1,5 @@
-//! Plant models of the EHA (PLANT.md section 1): the friction law (D.4), the truth model the
-//! simulated rig integrates (PLANT.md 1.2) and the linear design models of Appendices C and D
+//! Plant models of the EHA (docs/plant.md §2-§4): the friction law (D.4), the truth model the
+//! simulated rig integrates (docs/plant.md §3) and the linear design models of Appendices C and D
 //! (as printed with forward Euler, and as exact zero-order-hold discretisations).
 
 pub mod design;

@@ -380,7 +380,7 @@ mod tests {
                 .fold(0.0, f64::max)
         };
         let euler = NonlinearD::new(p, 0.001).unwrap();
-        assert_relative_eq!(radius(euler.A()), 1.0719, max_relative = 1e-4); // PLANT.md 1.3
+        assert_relative_eq!(radius(euler.A()), 1.0719, max_relative = 1e-4); // docs/plant.md §4.4
         assert_relative_eq!(
             radius(zoh.A()),
             (35.4833_f64 * 0.001).exp(),

@@ -1,4 +1,4 @@
-//! The truth model the simulated rig integrates (PLANT.md 1.2).
+//! The truth model the simulated rig integrates (docs/plant.md §3).
 //!
 //! States: position x, velocity v, chamber pressures P1, P2 (and, with the optional pump-motor
 //! lag, the lagged pump command). With `xc = x0`, the mid-stroke point of the run:
@@ -20,7 +20,7 @@
 //! chamber below P_acc for the whole time it rides on the accumulator, which makes the scheme
 //! first order (1.8e-7 m after 0.4 s of a 4 V sine at 20 sub-steps); with it, 1.5e-11 m.
 //!
-//! Additions to PLANT.md 1.2, both inactive unless asked for or reached:
+//! Additions to docs/plant.md §3, both inactive unless asked for or reached:
 //! - pump-motor lag `tau_m dw/dt = sat(u) - w`: integrated exactly (the input is held), so it is
 //!   stable for any `tau_m > 0` however small against the sub-step (and accurate for `tau_m`
 //!   of a sub-step or more: real motors are milliseconds, a sub-step is 50 us);
@@ -43,15 +43,15 @@ use crate::{EhaParams, ParamError};
 /// Settings of a truth-model run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TruthConfig {
-    /// Physical parameters (PLANT.md 1.1).
+    /// Physical parameters (docs/plant.md §2.1).
     pub params: EhaParams,
     /// Initial position, which is also the mid-stroke point xc of the volumes [m].
     pub x0: f64,
-    /// Drift of the friction coefficients (PLANT.md 1.2); amplitude 0 is the nominal plant.
+    /// Drift of the friction coefficients (docs/plant.md §3.2); amplitude 0 is the nominal plant.
     pub drift: FrictionDrift,
-    /// RK4 sub-steps per call of `step` (20 per 1 ms period in PLANT.md 1.2).
+    /// RK4 sub-steps per call of `step` (20 per 1 ms period in docs/plant.md §3.4).
     pub substeps: u32,
-    /// First-order pump-motor lag tau_m [s]; `None` = off (PLANT.md 1.2, optional).
+    /// First-order pump-motor lag tau_m [s]; `None` = off (docs/plant.md §3.5, optional).
     pub motor_lag: Option<f64>,
 }
 
@@ -137,7 +137,7 @@ impl Coefficients {
         }
     }
 
-    /// Right-hand side of PLANT.md 1.2 for the pump flow `q` and friction coefficients `f`.
+    /// Right-hand side of docs/plant.md §3.1 for the pump flow `q` and friction coefficients `f`.
     #[inline(always)]
     fn rhs(&self, s: &PlantState, q: f64, f: &FrictionCoefficients) -> PlantState {
         let dp = s.p1 - s.p2;
@@ -219,7 +219,7 @@ impl DriftPhasors {
         }
     }
 
-    /// `a_i (1 + amplitude sin(2 pi f_i t + phi_i))` (PLANT.md 1.2).
+    /// `a_i (1 + amplitude sin(2 pi f_i t + phi_i))` (docs/plant.md §3.2).
     #[inline(always)]
     fn coefficients(&self, nominal: &FrictionCoefficients) -> FrictionCoefficients {
         FrictionCoefficients {
@@ -453,7 +453,7 @@ mod tests {
 
     #[test]
     fn right_hand_side_matches_plant_md_formulas() {
-        // Independent evaluation of PLANT.md 1.2 (numpy) at x - xc = 0.01, v = 0.02,
+        // Independent evaluation of docs/plant.md §3.1 (numpy) at x - xc = 0.01, v = 0.02,
         // P1 = 2 MPa, P2 = 1 MPa, u = 3 V.
         let cfg = TruthConfig {
             x0: 0.005,
@@ -703,7 +703,8 @@ mod tests {
 
     #[test]
     fn slow_open_loop_motion_is_a_stick_slip_limit_cycle() {
-        // a2 < 0: below the friction minimum (0.025 m/s) steady sliding is unstable (PLANT.md 1.2).
+        // a2 < 0: below the friction minimum (0.025 m/s) steady sliding is unstable (docs/plant.md
+        // §3.7).
         let mut p = plant(TruthConfig::default());
         let u = 0.5; // pump speed worth 0.0069 m/s
         p.run(TS, 2000, |_, _| u);

@@ -1,6 +1,6 @@
 //! A linear chirp `r = A (1 - cos phi(t))`, `phi(t) = 2 pi (f0 t + (f1 - f0) t^2 / (2 T))`:
 //! the instantaneous frequency `phi'(t) / 2 pi` sweeps linearly from f0 at t = 0 to f1 at
-//! t = T. Like the sine of PLANT.md 3 it starts at rest at r = 0 (dr = 0; only d2r steps, to
+//! t = T. Like the sine of docs/plant.md §6 it starts at rest at r = 0 (dr = 0; only d2r steps, to
 //! `A (2 pi f0)^2`, which is 0 for f0 = 0). After T the sweep goes on at f1 until the phase
 //! reaches the next whole turn, where r = 0 and dr = 0 again, and rests there: the signal ends
 //! at rest instead of being cut mid-swing.

@@ -1,4 +1,4 @@
-//! Reference signals (PLANT.md section 3, and a chirp), each giving r, dr/dt and d2r/dt2
+//! Reference signals (docs/plant.md §6, and a chirp), each giving r, dr/dt and d2r/dt2
 //! analytically.
 //!
 //! [`Reference`] is the one type the loop holds: every kind is validated when it is built and
@@ -33,7 +33,7 @@ pub struct RefSample {
 /// Any reference signal of the project.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reference {
-    /// The D.4 test trajectory (PLANT.md 3): `r = 5 t^2` for 0 < t <= 0.1,
+    /// The D.4 test trajectory (docs/plant.md §6): `r = 5 t^2` for 0 < t <= 0.1,
     /// `-5 t^2 + 2 t - 0.1` for 0.1 < t <= 0.2, 0.1 after, all times `scale`
     /// (0.2 gives the 0.02 m version of the figures).
     D4 { scale: f64 },
@@ -124,7 +124,7 @@ fn finite(field: &'static str, value: f64, expected: &'static str) -> Result<(),
     }
 }
 
-/// D.4 (PLANT.md 3): two parabolic arcs, peak speed `scale` m/s at t = 0.1 s.
+/// D.4 (docs/plant.md §6): two parabolic arcs, peak speed `scale` m/s at t = 0.1 s.
 fn d4(scale: f64, t: f64) -> RefSample {
     let (r, dr, d2r) = if t.is_nan() || t <= 0.0 {
         (0.0, 0.0, 0.0)
@@ -205,7 +205,7 @@ mod tests {
             .fold(f64::MIN, f64::max);
         assert_relative_eq!(peak, 0.2, max_relative = 1e-12);
         assert_relative_eq!(r.at(0.1).dr, 0.2, max_relative = 1e-12);
-        // 1.46 x the 0.137 m/s the pump can deliver (PLANT.md 3).
+        // 1.46 x the 0.137 m/s the pump can deliver (docs/plant.md §6).
         assert_relative_eq!(
             peak / crate::EhaParams::THESIS.max_speed(),
             1.46,

@@ -1,4 +1,4 @@
-//! Quasi-step train (PLANT.md 3, Ch. 4): steps between levels, each taken by a quintic
+//! Quasi-step train (docs/plant.md §6, Ch. 4): steps between levels, each taken by a quintic
 //! (minimum-jerk) ramp `s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`, tau = (t - t_j)/T in [0, 1],
 //! which starts and ends with zero velocity and acceleration.
 

@@ -1,4 +1,4 @@
-//! Stepped sines for frequency response (PLANT.md 3, Fig. 4.7): a sequence of frequencies,
+//! Stepped sines for frequency response (docs/plant.md §6, Fig. 4.7): a sequence of frequencies,
 //! each segment `r = A (1 - cos w (t - t_j))` held for a whole number of periods, so every
 //! segment starts and ends at r = 0 with dr = 0. Position and velocity are continuous at the
 //! joints (only the acceleration jumps, from `A w_j^2` to `A w_{j+1}^2`), which keeps the

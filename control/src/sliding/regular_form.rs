@@ -22,7 +22,7 @@
 //! The uncertainty `Delta A = G D H1` of (D.11)-(D.12) is the one derived for the Euler model
 //! (`appendix_d_uncertainty`); for the ZOH model it is used as it is (it is the first-order
 //! term in Ts of the exact change of `exp(Ac Ts)`). It is matched for the Euler model
-//! (`U2' G = 0` exactly: PLANT.md 1.3) and nearly matched for the ZOH model
+//! (`U2' G = 0` exactly: docs/plant.md §4.3) and nearly matched for the ZOH model
 //! (`|U2' G| = 5e-5`).
 
 use crate::EhaParams;
@@ -36,7 +36,7 @@ use super::error::SlidingError;
 /// Which discretisation of the Appendix D model a surface is designed on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum DesignModel {
-    /// Exact zero-order hold of the continuous linear part (the default: PLANT.md 1.3).
+    /// Exact zero-order hold of the continuous linear part (the default: docs/plant.md §4.4).
     #[default]
     Zoh,
     /// The printed forward-Euler model (D.8)/(D.10), for reproducing the thesis.
@@ -268,7 +268,7 @@ mod tests {
         // Abar_11 = [[1, Ts], [0, 1]], Abar_12 = [0; Ts]: z1 = (position, velocity).
         assert!((rf.a11 - Matrix2::new(1.0, TS, 0.0, 1.0)).abs().max() < 1e-15);
         assert!((rf.a12 - Vector2::new(0.0, TS)).abs().max() < 1e-15);
-        // Matched uncertainty (PLANT.md 1.3): U2' G = 0 exactly.
+        // Matched uncertainty (docs/plant.md §4.3): U2' G = 0 exactly.
         assert!(rf.is_matched());
     }
 

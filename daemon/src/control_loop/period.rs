@@ -1,5 +1,5 @@
-//! One control period, as ARCHITECTURE.md draws it, with the supervisor between the HAL read
-//! and the HAL write. Nothing here allocates, locks, logs or formats (the one exception is the
+//! One control period, as docs/architecture.md §3 draws it, with the supervisor between the HAL
+//! read and the HAL write. Nothing here allocates, locks, logs or formats (the one exception is the
 //! text of a HAL error on the way out of a run that ends on it).
 
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -27,8 +27,8 @@ fn zero_command_from_rest_stays_at_rest() {
     assert_eq!(r.last().truth.p2, p_acc);
 }
 
-/// Once the pressures have built up the pump flow sets the speed: v = Dp Kv u / Ap (PLANT.md
-/// 1.1: 0.137 m/s at 10 V); leakage and friction take off well under 1 %.
+/// Once the pressures have built up the pump flow sets the speed: v = Dp Kv u / Ap (docs/plant.md
+/// §2.2: 0.137 m/s at 10 V); leakage and friction take off well under 1 %.
 #[test]
 fn constant_command_moves_at_the_pump_flow_speed() {
     let p = EhaParams::THESIS;

@@ -31,7 +31,7 @@ use super::error::SynthError;
 /// +/-10 V the amplifier delivers (Ts = 1 ms, decay rate 5/s, see the tests).
 pub const DEFAULT_CONTROL_WEIGHT: f64 = 1e-4;
 
-/// Which linear EHA model the design uses (PLANT.md 1.3).
+/// Which linear EHA model the design uses (docs/plant.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum EhaDesignModel {
     /// Appendix C (C.5)-(C.7), with the V0/2 reading.

@@ -1,4 +1,4 @@
-//! The LMIs (B.5)-(B.8), corrected as PLANT.md section 2 says: the discrete-time H2
+//! The LMIs (B.5)-(B.8), corrected as docs/thesis-inconsistencies.md §13 says: the discrete-time H2
 //! output-feedback conditions of de Oliveira, Geromel & Bernussou (2002, "Extended H2 and
 //! H-infinity norm characterizations and controller parametrizations for discrete-time
 //! systems", Int. J. Control 75(9)), Theorem 1 of the thesis's Appendix B.

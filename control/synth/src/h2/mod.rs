@@ -4,8 +4,8 @@
 //! e1 and its measurement e2 are both the tracking error `yr - y`. The full-order controller
 //! (B.3) minimising the H2 norm from w to e1 comes from the LMIs (B.5)-(B.8) — the discrete
 //! H2 output-feedback conditions of de Oliveira, Geromel & Bernussou (2002) — corrected as
-//! PLANT.md section 2 says (derivation in [`lmis`]), and is reconstructed with U, V from an
-//! SVD of `S - Y X = V U` ([`reconstruct`]).
+//! docs/thesis-inconsistencies.md §13 says (derivation in [`lmis`]), and is reconstructed with U, V
+//! from an SVD of `S - Y X = V U` ([`reconstruct`]).
 //!
 //! [`h2_model_reference`]:
 //! 1. checks that (B.8) can hold and computes the controller-independent lower bound

@@ -1,6 +1,6 @@
 //! The HPCS design of Appendix B and the EHA construction, verified independently.
 //!
-//! Tracking measure (the thesis's "tracks within 4 %", PLANT.md section 2):
+//! Tracking measure (the thesis's "tracks within 4 %", docs/plant.md §5.3):
 //! `max_k |y_k - yr_k| / max_k |yr_k|` over 6 s of the input (B.9), sampled at Ts
 //! (`HpcsTrace::relative_tracking_error`).
 

@@ -16,7 +16,7 @@ use nalgebra::{Complex, DMatrix, Matrix5, RowVector3, SMatrix};
 use super::error::HinfError;
 use super::weights::{HinfWeights, PerformanceOutput, Z_ROWS};
 
-/// Which linear model of the EHA the design uses (PLANT.md 1.3).
+/// Which linear model of the EHA the design uses (docs/plant.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum DesignModel {
     /// Exact zero-order hold of the Appendix C model (the default).

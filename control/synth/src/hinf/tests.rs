@@ -476,7 +476,8 @@ fn bad_input_is_a_typed_error() {
 
 #[test]
 fn ideal_feedforward_is_the_pump_velocity_gain() {
-    // Kff G = -Ap / (Dp Kv Ts): 73.1 V per m/s at 1 ms (PLANT.md 1.3), for G = 1 and G = 2.
+    // Kff G = -Ap / (Dp Kv Ts): 73.1 V per m/s at 1 ms (docs/thesis-inconsistencies.md §7), for
+    // G = 1 and G = 2.
     for g in [1.0, 2.0] {
         let p = zoh(HinfWeights {
             g,

@@ -1,9 +1,9 @@
 //! Sliding surface with a disc-region (decay-rate) requirement on the sliding dynamics.
 //!
-//! Theorem 1 does not pin down `C` for the EHA (the uncertainty is matched, PLANT.md 1.3), so
-//! this design asks for performance as well: every eigenvalue of the sliding dynamics (D.17)
-//! in the disc `|z - c| < r` (decay rate: `c = 0`, `r = rho`, i.e. `|z1e(k)| ~ rho^k`), robustly
-//! for `|D| <= 1`.
+//! Theorem 1 does not pin down `C` for the EHA (the uncertainty is matched,
+//! docs/thesis-inconsistencies.md §9), so this design asks for performance as well: every
+//! eigenvalue of the sliding dynamics (D.17) in the disc `|z - c| < r` (decay rate: `c = 0`,
+//! `r = rho`, i.e. `|z1e(k)| ~ rho^k`), robustly for `|D| <= 1`.
 //!
 //! `A` has its eigenvalues in the disc iff `(A - c I) Y (A - c I)' < r^2 Y` for some `Y > 0`,
 //! i.e. `[[-r Y, Y (A - c I)'], [(A - c I) Y, -r Y]] < 0` (the disc LMI region of Chilali and

@@ -6,7 +6,8 @@
 //!   [`eha_control::sliding`], which the run-time law shares);
 //! - [`theorem1`]: Theorem 1, (D.18)-(D.19), by CCL, with an exact certificate for any `C`;
 //! - [`disc`]: the robust disc-region / decay-rate surface (convex after `W = C Y`), the
-//!   design that actually determines `C` when the uncertainty is matched (PLANT.md 1.3);
+//!   design that actually determines `C` when the uncertainty is matched
+//!   (docs/thesis-inconsistencies.md §9);
 //! - [`lqr`]: the Wang 2008-style LQR baseline;
 //! - [`reaching`]: `q`, `eps`, the alpha/beta bounds (D.26)-(D.29), the band (D.39)
 //!   (re-exported from [`eha_control::sliding`]);

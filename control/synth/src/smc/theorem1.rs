@@ -10,11 +10,11 @@
 //! With `Y = P^-1` this is, by Lemma 1 (Xie 1996) and two Schur complements (D.21)-(D.25),
 //! the quadratic stability of the uncertain sliding dynamics (D.17) for every `|D| <= 1`.
 //!
-//! **What it does not do** (PLANT.md 1.3): the friction uncertainty is matched, `U2'G = 0`
-//! for the Euler model (5e-5 for the ZOH model), so the `psi` terms only ask for a large
-//! enough `psi` and (D.18) reduces to "`A11 - A12 C` is Schur stable": it does not determine
-//! `C`. Any stabilising surface, the thesis's included, is a Theorem 1 solution; which one
-//! the CCL returns depends on its starting point. See [`super::disc`] for a requirement
+//! **What it does not do** (docs/thesis-inconsistencies.md §9): the friction uncertainty is
+//! matched, `U2'G = 0` for the Euler model (5e-5 for the ZOH model), so the `psi` terms only ask
+//! for a large enough `psi` and (D.18) reduces to "`A11 - A12 C` is Schur stable": it does not
+//! determine `C`. Any stabilising surface, the thesis's included, is a Theorem 1 solution; which
+//! one the CCL returns depends on its starting point. See [`super::disc`] for a requirement
 //! that does determine it.
 //!
 //! **Certificate.** For a fixed `C`, the congruence `diag(Y, I, I)` of (D.18) with
