@@ -53,7 +53,7 @@ pub const SAMPLE_VALID: u32 = 1 << 0;
 
 /// Simulator -> daemon: what the encoder counter reports.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("eha::Sample/1"))]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("eha::Sample/2"))]
 #[repr(C)]
 pub struct SampleMsg {
     pub seq: u64,
@@ -63,7 +63,11 @@ pub struct SampleMsg {
     pub counts: i64,
     /// `SAMPLE_VALID` and future status bits.
     pub flags: u32,
-    pub _reserved: u32,
+    /// The run this sample belongs to: the `serial` of the `Reset` command that started it
+    /// (0 before the first reset). In real time the simulator free-runs, so by the time the
+    /// client looks, the run's first sample may have been overwritten; the client recognises
+    /// the new run by this, not by `seq == 0`.
+    pub run: u32,
 }
 
 /// Simulator -> daemon, evaluation only: the plant's true state at the same instant as the

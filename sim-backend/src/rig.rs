@@ -117,7 +117,7 @@ impl SimRig {
             t_ns: 0,
             counts: 0,
             flags: 0,
-            _reserved: 0,
+            run: 0,
         };
         let blank_truth = TruthMsg {
             seq: 0,
@@ -207,7 +207,7 @@ impl SimRig {
                 t_ns,
                 counts: if f.valid { f.counts } else { 0 },
                 flags: if f.valid { SAMPLE_VALID } else { 0 },
-                _reserved: 0,
+                run: 0,
             },
         }
     }

@@ -96,6 +96,8 @@ pub struct SimServer {
     stats: ServeStats,
     client_connected: bool,
     /// Serial of the last command acted on.
+    /// The serial of the `Reset` that started the current run, stamped on every sample.
+    run: u32,
     last_serial: u32,
     /// Lockstep waits for a command: spin `cfg.spin`, then block.
     command_wait: wait::HybridWait,
@@ -229,6 +231,7 @@ impl SimServer {
             stats: ServeStats::default(),
             client_connected: false,
             last_serial,
+            run: 0,
             command_entry,
             _command_reader: command_reader,
             command_wake,
@@ -306,6 +309,7 @@ impl SimServer {
         match CommandKind::from_wire(cmd.kind) {
             Some(CommandKind::Reset) => {
                 self.stats.resets += 1;
+                self.run = cmd.serial;
                 let out = self.rig.reset();
                 self.publish(&out)?;
             }
@@ -347,6 +351,7 @@ impl SimServer {
                 match CommandKind::from_wire(cmd.kind) {
                     Some(CommandKind::Reset) => {
                         reset = true;
+                        self.run = cmd.serial;
                         held_volts = 0.0;
                     }
                     Some(CommandKind::Drive) => held_volts = cmd.volts,
@@ -414,7 +419,11 @@ impl SimServer {
         if let Err(e) = self.truth_pub.send_copy(out.truth) {
             return Err(self.ipc("publishing truth", format!("{e:?}")));
         }
-        if let Err(e) = self.sample_pub.send_copy(out.sample) {
+        let sample = SampleMsg {
+            run: self.run,
+            ..out.sample
+        };
+        if let Err(e) = self.sample_pub.send_copy(sample) {
             return Err(self.ipc("publishing a sample", format!("{e:?}")));
         }
         if let Err(e) = self.sample_wake.notify() {

@@ -127,7 +127,12 @@ fn a_full_disk_stops_the_recording_at_once_counts_the_loss_and_a_refused_start_l
     };
     ok(&d, &["record", "start", "--name", "big"]);
     // 1 MiB holds a few thousand rows: lockstep fills it within seconds.
-    let failed = wait_recording(&d, "a write error", |r| !r["error"].is_null());
+    // The error shows at once; the loss counts from the records that arrive after it (at the
+    // failing write itself every record so far may be in the CSV, when the MCAP file is the
+    // one that hit the full disk), so wait for both.
+    let failed = wait_recording(&d, "a write error and lost records", |r| {
+        !r["error"].is_null() && r["lost"].as_u64().is_some_and(|n| n > 0)
+    });
     let error = failed["error"].as_str().unwrap();
     assert!(error.contains("No space left"), "{failed}");
     let (in_file, lost) = (

@@ -588,7 +588,7 @@ fn decode_sample(b: &[u8]) -> Option<SampleMsg> {
         t_ns: u64::from_ne_bytes(b.get(8..16)?.try_into().ok()?),
         counts: i64::from_ne_bytes(b.get(16..24)?.try_into().ok()?),
         flags: u32::from_ne_bytes(b.get(24..28)?.try_into().ok()?),
-        _reserved: 0,
+        run: 0,
     })
 }
 
@@ -604,7 +604,7 @@ fn echo_of(c: &CommandMsg) -> SampleMsg {
         t_ns: seq * 1_000_000,
         counts: 0,
         flags: SAMPLE_VALID,
-        _reserved: 0,
+        run: 0,
     }
 }
 
