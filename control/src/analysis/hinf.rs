@@ -202,9 +202,13 @@ where
 /// A continuous-time realisation `(Ac, Bc, Cc, Dc)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContinuousRealisation {
+    /// State matrix Ac (n x n).
     pub a: DMatrix<f64>,
+    /// Input matrix Bc (n x m).
     pub b: DMatrix<f64>,
+    /// Output matrix Cc (p x n).
     pub c: DMatrix<f64>,
+    /// Feedthrough matrix Dc (p x m).
     pub d: DMatrix<f64>,
 }
 

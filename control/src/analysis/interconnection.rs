@@ -63,45 +63,59 @@ impl GeneralisedPlant {
         })
     }
 
+    /// State matrix A (n x n).
     pub fn a(&self) -> &DMatrix<f64> {
         &self.a
     }
+    /// Exogenous-input matrix B1 (n x nw): how w drives the state.
     pub fn b1(&self) -> &DMatrix<f64> {
         &self.b1
     }
+    /// Control-input matrix B2 (n x nu): how u drives the state.
     pub fn b2(&self) -> &DMatrix<f64> {
         &self.b2
     }
+    /// Performance-output matrix C1 (p1 x n) of `e1`.
     pub fn c1(&self) -> &DMatrix<f64> {
         &self.c1
     }
+    /// Measurement matrix C2 (p2 x n) of `e2`.
     pub fn c2(&self) -> &DMatrix<f64> {
         &self.c2
     }
+    /// Feedthrough D11 (p1 x nw) from w to the performance output `e1`.
     pub fn d11(&self) -> &DMatrix<f64> {
         &self.d11
     }
+    /// Feedthrough D12 (p1 x nu) from u to the performance output `e1`.
     pub fn d12(&self) -> &DMatrix<f64> {
         &self.d12
     }
+    /// Feedthrough D21 (p2 x nw) from w to the measurement `e2`.
     pub fn d21(&self) -> &DMatrix<f64> {
         &self.d21
     }
+    /// Sampling period [s].
     pub fn ts(&self) -> f64 {
         self.ts
     }
+    /// Number of plant states n.
     pub fn states(&self) -> usize {
         self.a.nrows()
     }
+    /// Number of exogenous inputs nw (columns of B1).
     pub fn exogenous_inputs(&self) -> usize {
         self.b1.ncols()
     }
+    /// Number of control inputs nu (columns of B2).
     pub fn controls(&self) -> usize {
         self.b2.ncols()
     }
+    /// Number of performance outputs p1 (rows of C1).
     pub fn performance_outputs(&self) -> usize {
         self.c1.nrows()
     }
+    /// Number of measurements p2 (rows of C2).
     pub fn measurements(&self) -> usize {
         self.c2.nrows()
     }
@@ -145,15 +159,19 @@ impl OutputFeedbackController {
         )
     }
 
+    /// Controller state matrix Ak (nk x nk) of (B.3).
     pub fn ak(&self) -> &DMatrix<f64> {
         &self.ak
     }
+    /// Controller input matrix Bk (nk x p2) of (B.3): how the measurement e2 drives xk.
     pub fn bk(&self) -> &DMatrix<f64> {
         &self.bk
     }
+    /// Controller output matrix Ck (nu x nk) of (B.3).
     pub fn ck(&self) -> &DMatrix<f64> {
         &self.ck
     }
+    /// Controller feedthrough Dk (nu x p2) of (B.3) from e2 to u.
     pub fn dk(&self) -> &DMatrix<f64> {
         &self.dk
     }

@@ -25,7 +25,10 @@ const DOUBLING_MAX_ITERATIONS: usize = 100;
 /// How to solve the discrete Lyapunov equation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LyapunovMethod {
+    /// Vectorise: solve `(A (x) A - I) vec(X) = -vec(Q)` with one LU of an n^2 x n^2 matrix.
     Kronecker,
+    /// Smith doubling iteration `X_{j+1} = X_j + A_j X_j A_j'`, `A_{j+1} = A_j^2`; needs A Schur
+    /// stable.
     Doubling,
 }
 

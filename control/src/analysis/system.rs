@@ -107,15 +107,19 @@ impl DiscreteSystem {
         Self::new(a, b, c, d, ts)
     }
 
+    /// State matrix A (n x n).
     pub fn a(&self) -> &DMatrix<f64> {
         &self.a
     }
+    /// Input matrix B (n x m).
     pub fn b(&self) -> &DMatrix<f64> {
         &self.b
     }
+    /// Output matrix C (p x n).
     pub fn c(&self) -> &DMatrix<f64> {
         &self.c
     }
+    /// Feedthrough matrix D (p x m).
     pub fn d(&self) -> &DMatrix<f64> {
         &self.d
     }

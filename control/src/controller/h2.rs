@@ -40,7 +40,9 @@ const STEADY_STATE_TOLERANCE: f64 = 1e-9;
 /// Which block an error is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum H2Block {
+    /// The reference model (Ar, Br, Cr, Dr) of (B.2), whose output yr the plant is to follow.
     ReferenceModel,
+    /// The dynamic output-feedback controller (Ak, Bk, Ck, Dk) of (B.3).
     Controller,
     /// A block checked by [`SisoStateSpace::from_rows`] before it has a role (see
     /// [`H2Error::in_block`]).
@@ -62,53 +64,93 @@ impl std::fmt::Display for H2Block {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum H2Error {
     #[error("{block}.{matrix} has {found} rows: expected {expected} ({reason})")]
+    /// A matrix has the wrong number of rows.
     Rows {
+        /// Block the matrix belongs to.
         block: H2Block,
+        /// Matrix name within the block (`"a"`, `"b"`, `"c"` or `"d"`).
         matrix: &'static str,
+        /// Number of rows given.
         found: usize,
+        /// Number of rows required.
         expected: usize,
+        /// Why that number, e.g. "one row per state, one input".
         reason: &'static str,
     },
     #[error("{block}.{matrix}[{row}] has {found} entries: expected {expected} ({reason})")]
+    /// A row of a matrix has the wrong number of entries.
     Columns {
+        /// Block the matrix belongs to.
         block: H2Block,
+        /// Matrix name within the block (`"a"`, `"b"`, `"c"` or `"d"`).
         matrix: &'static str,
+        /// Index (from 0) of the offending row.
         row: usize,
+        /// Number of entries in that row.
         found: usize,
+        /// Number of entries required (the number of columns).
         expected: usize,
+        /// Why that number, e.g. "a is square".
         reason: &'static str,
     },
     #[error("{block}.{matrix}[{row}][{col}] = {value}: expected a finite number")]
+    /// A matrix entry is NaN or infinite.
     NonFinite {
+        /// Block the matrix belongs to.
         block: H2Block,
+        /// Matrix name within the block (`"a"`, `"b"`, `"c"` or `"d"`).
         matrix: &'static str,
+        /// Row index (from 0) of the entry.
         row: usize,
+        /// Column index (from 0) of the entry.
         col: usize,
+        /// The offending value.
         value: f64,
     },
     #[error("{block}.a is of order {order}: expected an order from {min} to {max}")]
+    /// The block's order (number of states, the size of its `a`) is out of range.
     Order {
+        /// Block whose order is wrong.
         block: H2Block,
+        /// Order given.
         order: usize,
+        /// Smallest order accepted (1 for the reference model, 0, a static gain, for the
+        /// controller).
         min: usize,
+        /// Largest order accepted ([`MAX_H2_ORDER`]).
         max: usize,
     },
     #[error(
         "reference_model.d[0][0] = {value}: expected 0 (yr(k) must follow from the model \
          state alone, Dr = 0)"
     )]
-    ReferenceFeedthrough { value: f64 },
+    /// The reference model has a nonzero feedthrough Dr, which the law does not allow.
+    ReferenceFeedthrough {
+        /// The Dr given (must be 0).
+        value: f64,
+    },
     #[error(
         "reference_model.a: smallest singular value of I - a is {sigma_min:e}: expected at \
          least {tolerance:e} (I - Ar invertible, no pole at z = 1), for the steady-state \
          initialisation xr = (I - Ar)^-1 Br r"
     )]
-    ReferenceSteadyState { sigma_min: f64, tolerance: f64 },
+    /// `I - Ar` is (numerically) singular: the reference model has a pole at or near z = 1,
+    /// so its steady state `xr = (I - Ar)^-1 Br r` does not exist.
+    ReferenceSteadyState {
+        /// Smallest singular value of `I - Ar` (dimensionless).
+        sigma_min: f64,
+        /// Smallest value accepted, `1e-9 max(1, |Ar|_2)`.
+        tolerance: f64,
+    },
     #[error(
         "reference_model.a has spectral radius {spectral_radius}: expected < 1 (a Schur \
          stable reference model, whose steady state exists)"
     )]
-    ReferenceUnstable { spectral_radius: f64 },
+    /// The reference model is not Schur stable.
+    ReferenceUnstable {
+        /// Largest eigenvalue modulus of Ar (must be below 1).
+        spectral_radius: f64,
+    },
 }
 
 impl H2Error {
@@ -216,9 +258,11 @@ impl SisoStateSpace {
     pub fn order(&self) -> usize {
         self.a.nrows()
     }
+    /// State matrix A (n x n).
     pub fn a(&self) -> &DMatrix<f64> {
         &self.a
     }
+    /// Input column B (n x 1).
     pub fn b(&self) -> &DVector<f64> {
         &self.b
     }
@@ -226,6 +270,7 @@ impl SisoStateSpace {
     pub fn c(&self) -> &DVector<f64> {
         &self.c
     }
+    /// Feedthrough D from the input v to the output z (a scalar).
     pub fn d(&self) -> f64 {
         self.d
     }
