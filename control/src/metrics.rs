@@ -25,6 +25,7 @@ fn max_nan(a: f64, b: f64) -> f64 {
 }
 
 impl TrackingMetrics {
+    /// An empty accumulator (no samples; the same as `Default`).
     pub fn new() -> Self {
         Self::default()
     }

@@ -85,6 +85,8 @@ pub struct HinfPiFf {
 }
 
 impl HinfPiFf {
+    /// The law (C.10) with `gains` (checked by [`HinfPiFfGains::validate`]), integrating always
+    /// (no anti-windup, as in the thesis), at rest: empty error sum and no r_{k-1} yet.
     pub fn new(gains: HinfPiFfGains) -> Result<Self, ParamError> {
         gains.validate()?;
         Ok(Self {
@@ -109,6 +111,7 @@ impl HinfPiFf {
         Ok(self)
     }
 
+    /// The gains Kp [V/m], Ki [V/m per sample], Kff [V/m] and the weight G of (C.10)-(C.11).
     pub fn gains(&self) -> HinfPiFfGains {
         self.gains
     }

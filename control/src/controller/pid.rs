@@ -109,6 +109,8 @@ impl Pid {
         })
     }
 
+    /// The gains Kp [V/m], Ki [V/(m s)], Kd [V s/m] and derivative filter cut-off the controller
+    /// was built with.
     pub fn gains(&self) -> PidGains {
         self.gains
     }

@@ -86,6 +86,8 @@ pub struct SlidingModeSettings {
     /// `true`: desired state at k+1 (docs/thesis-inconsistencies.md §11); `false`: (D.26) as
     /// printed.
     pub feedforward: bool,
+    /// How the switching terms alpha/beta of (D.26) bound the friction uncertainty: `PerStep` for
+    /// the thesis's RSMC, `None` for Wang (2008)'s law.
     pub uncertainty: SlidingUncertainty,
 }
 
@@ -195,6 +197,7 @@ impl SlidingMode {
         self.surface
     }
 
+    /// The settings the law was built with (surface C, design model, q, eps, options).
     pub fn settings(&self) -> &SlidingModeSettings {
         &self.settings
     }

@@ -152,15 +152,27 @@ impl EkfConfig {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum EkfError {
     #[error("EKF config `{field}` = {value}: expected {expected}")]
+    /// A field of [`EkfConfig`] is out of range.
     Config {
+        /// Field name, e.g. `"q[1]"`, `"r"`, `"p0[2]"`, `"ts"`.
         field: &'static str,
+        /// The value given, in the field's unit (a variance per period for q and p0, [m^2] for r,
+        /// [s] for ts, sigmas for the innovation gate).
         value: f64,
+        /// What is accepted, in words.
         expected: &'static str,
     },
     #[error("EKF model: {0}")]
+    /// The EHA parameters of the filter's model are refused.
     Model(#[from] ParamError),
     #[error("EKF period ts = {config_ts} s differs from the model's {model_ts} s")]
-    PeriodMismatch { config_ts: f64, model_ts: f64 },
+    /// The configuration's period differs from that of the model the filter runs on.
+    PeriodMismatch {
+        /// Period `ts` of the [`EkfConfig`] [s].
+        config_ts: f64,
+        /// Sampling period of the [`NonlinearD`] model [s].
+        model_ts: f64,
+    },
 }
 
 /// Running statistics of the innovations since construction or the last reset.
@@ -323,6 +335,8 @@ impl Ekf {
         self.P
     }
 
+    /// Innovation statistics since construction or the last `reset`, with `mean` and `nis_mean`
+    /// computed from the running sums.
     pub fn innovation_stats(&self) -> InnovationStats {
         let mut s = self.stats;
         if s.count > 0 {
@@ -332,10 +346,12 @@ impl Ekf {
         s
     }
 
+    /// The configuration the filter was built with (noise covariances, P0, period, gate).
     pub fn config(&self) -> &EkfConfig {
         &self.cfg
     }
 
+    /// The nonlinear discrete model (D.10) the filter predicts with.
     pub fn model(&self) -> &NonlinearD {
         &self.model
     }

@@ -30,16 +30,39 @@ pub const FRICTION_VARIATION: f64 = 0.10;
 /// Why a design model or an eigenvalue computation could not be produced.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum DesignError {
+    /// An EHA parameter is refused by [`EhaParams::validate`].
     #[error(transparent)]
     Param(#[from] ParamError),
+    /// The sampling period (the value, [s]) is not finite or not positive.
     #[error("sampling period ts = {0}: expected a finite number > 0 s")]
     SamplingPeriod(f64),
     #[error("matrix is {rows}x{cols}: expected a square matrix")]
-    NotSquare { rows: usize, cols: usize },
+    /// A matrix that must be square is not.
+    NotSquare {
+        /// Number of rows it has.
+        rows: usize,
+        /// Number of columns it has.
+        cols: usize,
+    },
     #[error("matrix entry ({row}, {col}) = {value}: expected a finite number")]
-    NonFinite { row: usize, col: usize, value: f64 },
+    /// A matrix entry is NaN or infinite.
+    NonFinite {
+        /// Row index (from 0) of the entry.
+        row: usize,
+        /// Column index (from 0) of the entry.
+        col: usize,
+        /// The offending value.
+        value: f64,
+    },
     #[error("B has {b_rows} rows but A is {a_rows}x{a_rows}: expected as many rows as A")]
-    InputRows { a_rows: usize, b_rows: usize },
+    /// The input matrix B does not have as many rows as A.
+    InputRows {
+        /// Size n of the n x n matrix A.
+        a_rows: usize,
+        /// Number of rows of B.
+        b_rows: usize,
+    },
+    /// The eigenvalue (Schur) iteration stopped at its iteration limit (the value).
     #[error("eigenvalue iteration did not converge within {0} iterations")]
     NoConvergence(usize),
 }
@@ -47,8 +70,12 @@ pub enum DesignError {
 /// A continuous-time linear model `x' = Ac x + Bc u`, `y = C x`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContinuousModel {
+    /// State matrix Ac on `[x, v, a]`: two integrator rows and the hydraulic row
+    /// `[0, a32, a33]` (a32 [1/s^2], a33 [1/s]; docs/plant.md §4.1-4.2).
     pub a: Matrix3<f64>,
+    /// Input vector Bc `= [0, 0, b3]'`, b3 [m/s^3 per V] (1070 for the thesis's rig).
     pub b: Vector3<f64>,
+    /// Output row C `= [1, 0, 0]`: the measured position [m].
     pub c: RowVector3<f64>,
 }
 
@@ -80,9 +107,13 @@ impl ContinuousModel {
 /// A discrete-time linear model `x_{k+1} = A x_k + B u_k`, `y_k = C x_k`, period `ts`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscreteModel {
+    /// State matrix Ad (Phi for the ZOH) on `[x, v, a]`, per period `ts`.
     pub a: Matrix3<f64>,
+    /// Input vector Bd (Gamma for the ZOH) [m, m/s, m/s^2 per V], per period `ts`.
     pub b: Vector3<f64>,
+    /// Output row `Cd = [1, 0, 0]`: the measured position [m].
     pub c: RowVector3<f64>,
+    /// Sampling period [s].
     pub ts: f64,
 }
 

@@ -76,8 +76,11 @@ impl FrictionCoefficients {
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 #[error("friction drift `{field}` = {value}: expected {expected}")]
 pub struct FrictionDriftError {
+    /// Setting name: `"amplitude"`, `"freq_hz[i]"` or `"phase[i]"` (i = 0, 1, 2 for a1, a2, a3).
     pub field: &'static str,
+    /// The value given: the relative amplitude (dimensionless), a frequency [Hz] or a phase [rad].
     pub value: f64,
+    /// What is accepted, in words.
     pub expected: &'static str,
 }
 

@@ -37,11 +37,16 @@ pub const TS_CHAPTER_3: f64 = 0.003;
 /// (printed: `xr' = -xr + w`, `yr = 0.5 xr`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HpcsParams {
+    /// Plant gain of (B.1), the numerator of G(s) [V/V s^3] (422000 printed).
     pub gain: f64,
+    /// `2 zeta wn` of (B.1), the coefficient of s^2 in the denominator [1/s] (141 printed).
     pub damping: f64,
+    /// `wn^2` of (B.1), the coefficient of s in the denominator [1/s^2] (12100 printed).
     pub stiffness: f64,
     /// Reference-model pole [rad/s] (its input gain is 1, as printed: `xr' = -xr + w`).
     pub reference_pole: f64,
+    /// Output gain Cr of the reference model, `yr = reference_output_gain xr`, dimensionless
+    /// (0.5 printed).
     pub reference_output_gain: f64,
 }
 
@@ -103,8 +108,11 @@ fn plant_of(p: &HpcsParams) -> (Matrix3<f64>, Vector3<f64>, RowVector3<f64>) {
 /// Continuous generalised plant of Appendix B.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HpcsContinuous {
+    /// `Ag = diag(Ap, -reference_pole)`: state matrix of `xg = [xp; xr]`.
     pub ag: Matrix4<f64>,
+    /// `Bg1 = e4`: the reference input w drives the reference model only.
     pub bg1: Vector4<f64>,
+    /// `Bg2 = e1`: the valve command u [V] drives the plant's first state.
     pub bg2: Vector4<f64>,
     /// `Cg1 = Cg2 = [0 0 -422000 0.5]`.
     pub cg: RowVector4<f64>,

@@ -150,6 +150,7 @@ impl NonlinearD {
         })
     }
 
+    /// The EHA parameters the model was built from.
     pub fn params(&self) -> &EhaParams {
         &self.p
     }
@@ -164,6 +165,7 @@ impl NonlinearD {
         self.v_eps
     }
 
+    /// Whether A and B are the printed forward Euler of (D.10) or the exact ZOH of the linear part.
     pub fn discretisation(&self) -> Discretisation {
         self.discretisation
     }

@@ -75,13 +75,19 @@ pub const MAX_SUBSTEPS: u32 = 100_000;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TruthError {
     #[error(transparent)]
+    /// A plant parameter is refused by [`crate::EhaParams::validate`].
     Param(#[from] ParamError),
     #[error(transparent)]
+    /// The friction-drift setting is refused.
     Drift(#[from] FrictionDriftError),
     #[error("truth config `{field}` = {value}: expected {expected}")]
+    /// A setting of [`TruthConfig`] itself is out of range.
     Config {
+        /// Setting name: `"x0"`, `"substeps"` or `"motor_lag"`.
         field: &'static str,
+        /// The value given: [m] for x0, a count for substeps, [s] for motor_lag.
         value: f64,
+        /// What is accepted, in words.
         expected: &'static str,
     },
 }
@@ -298,6 +304,7 @@ impl TruthPlant {
         self.t = 0.0;
     }
 
+    /// The current state: position [m], velocity [m/s], chamber pressures P1 and P2 [Pa].
     pub fn state(&self) -> PlantState {
         self.state
     }
@@ -307,6 +314,7 @@ impl TruthPlant {
         self.t
     }
 
+    /// The configuration the plant was built with.
     pub fn config(&self) -> &TruthConfig {
         &self.cfg
     }

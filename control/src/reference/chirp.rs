@@ -64,6 +64,7 @@ impl Chirp {
         })
     }
 
+    /// Amplitude A [m]; the signal spans [0, 2A].
     pub fn amplitude(&self) -> f64 {
         self.amplitude
     }

@@ -36,11 +36,19 @@ pub enum Reference {
     /// The D.4 test trajectory (docs/plant.md §6): `r = 5 t^2` for 0 < t <= 0.1,
     /// `-5 t^2 + 2 t - 0.1` for 0.1 < t <= 0.2, 0.1 after, all times `scale`
     /// (0.2 gives the 0.02 m version of the figures).
-    D4 { scale: f64 },
+    D4 {
+        /// Scale factor on the 0.1 m trajectory, dimensionless (1 = 0.1 m, 0.2 = 0.02 m).
+        scale: f64,
+    },
     /// A train of steps with quintic ramps (Ch. 4).
     QuasiStep(QuasiStep),
     /// `r = A (1 - cos 2 pi f t)` (Ch. 4).
-    Sine { amplitude: f64, freq_hz: f64 },
+    Sine {
+        /// Amplitude A [m]; r spans [0, 2A].
+        amplitude: f64,
+        /// Frequency f [Hz], > 0.
+        freq_hz: f64,
+    },
     /// A trajectory loaded from a table (CSV).
     Table(TableRef),
     /// Stepped sines `A (1 - cos w_j t)` for frequency response (Fig. 4.7).

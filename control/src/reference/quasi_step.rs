@@ -7,7 +7,9 @@ use super::{RefSample, ReferenceError};
 /// One step of the train: at `time` [s] the ramp to `level` [m] starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepPoint {
+    /// Time at which the ramp to `level` starts [s].
     pub time: f64,
+    /// Level reached at the end of the ramp [m].
     pub level: f64,
 }
 
@@ -79,10 +81,12 @@ impl QuasiStep {
         })
     }
 
+    /// Level before the first step [m].
     pub fn initial(&self) -> f64 {
         self.initial
     }
 
+    /// The steps, in time order and at least one ramp duration apart.
     pub fn steps(&self) -> &[StepPoint] {
         &self.steps
     }

@@ -19,8 +19,11 @@ pub enum SlidingError {
     /// An argument outside its accepted range.
     #[error("`{field}` = {value}: expected {accepted}")]
     InvalidArgument {
+        /// Argument name, e.g. `"reaching.q"` or `"envelope.max_speed"`.
         field: &'static str,
+        /// The value given, in the argument's unit (e.g. [1/s] for q, [m/s] for a speed).
         value: f64,
+        /// What is accepted, in words.
         accepted: &'static str,
     },
 

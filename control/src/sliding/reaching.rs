@@ -123,7 +123,9 @@ impl OperatingEnvelope {
 /// An interval `[lower, upper]` of (D.28)/(D.29).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
+    /// Lower end of the interval, in the units of the switching function S of (D.16).
     pub lower: f64,
+    /// Upper end of the interval, in the units of the switching function S of (D.16).
     pub upper: f64,
 }
 
@@ -212,8 +214,11 @@ pub(crate) fn sign(v: f64) -> f64 {
 /// Everything (D.26) needs besides the state: the parameters, the bounds, and what they imply.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReachingLaw {
+    /// `q` of the reaching law (D.26) [1/s], with `0 < q Ts < 1` (the thesis (D.41): 100).
     pub q: f64,
+    /// `eps` of (D.26) [units of S per second], `> 0` (the thesis (D.41): 5).
     pub epsilon: f64,
+    /// Sampling period Ts of the plant model [s].
     pub ts: f64,
     /// `1 - Ts q` (in (0, 1)).
     pub decay: f64,
@@ -225,7 +230,10 @@ pub struct ReachingLaw {
     pub alpha_gain: f64,
     /// `H1` in the original coordinates.
     pub h1: RowVector3<f64>,
+    /// Coefficients of the nominal friction input df of (D.10); `beta0 = B2 df` and the bounds
+    /// (D.29) follow from them.
     pub friction: FrictionInput,
+    /// The operating envelope over which `alpha_bounds` and `beta_bounds` are taken.
     pub envelope: OperatingEnvelope,
     /// (D.28) over the envelope.
     pub alpha_bounds: Bounds,

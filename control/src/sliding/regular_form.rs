@@ -57,9 +57,14 @@ impl DesignModel {
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantModel {
+    /// Which discretisation A and B come from: exact ZOH (default) or the printed Euler (D.10).
     pub model: DesignModel,
+    /// Sampling period Ts [s].
     pub ts: f64,
+    /// Discrete state matrix A of (D.10) (Phi for the ZOH) acting on `[x, v, a]`.
     pub A: Matrix3<f64>,
+    /// Input vector B of (D.10) [m, m/s, m/s^2 per V]; its third entry is 1.07 for the printed
+    /// Euler model.
     pub B: Vector3<f64>,
     /// `G` of (D.12).
     pub G: Vector3<f64>,
