@@ -21,6 +21,7 @@ use super::var::{Mat, Scalar, Sym, VarRef, VarTable};
 /// Anything nalgebra calls a matrix of `f64` (`DMatrix`, `SMatrix`, views): the constants of
 /// an expression.
 pub trait ConstMatrix {
+    /// A column-major copy as a dynamically sized matrix.
     fn to_dmatrix(&self) -> DMatrix<f64>;
 }
 
@@ -234,14 +235,17 @@ impl Expr {
         Self::constant(&DMatrix::from_element(1, 1, value))
     }
 
+    /// Rows x columns of the expression (of its intended result if it carries a mismatch).
     pub fn shape(&self) -> Shape {
         self.shape
     }
 
+    /// Number of rows.
     pub fn rows(&self) -> usize {
         self.shape.rows
     }
 
+    /// Number of columns.
     pub fn cols(&self) -> usize {
         self.shape.cols
     }
@@ -731,18 +735,21 @@ impl Scalar {
         }
     }
 
+    /// The scalar variable as a 1x1 expression.
     pub fn expr(self) -> Expr {
         self.into()
     }
 }
 
 impl Sym {
+    /// The symmetric variable as an n x n expression.
     pub fn expr(self) -> Expr {
         self.into()
     }
 }
 
 impl Mat {
+    /// The general (or patterned) variable as a rows x cols expression.
     pub fn expr(self) -> Expr {
         self.into()
     }

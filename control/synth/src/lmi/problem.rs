@@ -35,6 +35,8 @@ impl Sense {
         }
     }
 
+    /// Whether the inequality is strict (`> 0`, `< 0`), imposed with the margin
+    /// `strict_margin * scale` of [`SolverSettings`](super::SolverSettings).
     pub fn is_strict(self) -> bool {
         matches!(self, Sense::PositiveDefinite | Sense::NegativeDefinite)
     }
@@ -249,6 +251,7 @@ pub struct LmiMatrix {
 /// constant matrices, and [`SymBlocks`] (assembled under the constraint's name, so that
 /// block errors name it).
 pub trait IntoLmi {
+    /// The matrix of the inequality, shape- and symmetry-checked; errors name constraint `name`.
     fn into_lmi(self, name: &str) -> Result<LmiMatrix, LmiError>;
 }
 
@@ -296,6 +299,7 @@ impl Problem {
         }
     }
 
+    /// The problem's name, used in every error and report.
     pub fn name(&self) -> &str {
         &self.vars.problem_name
     }

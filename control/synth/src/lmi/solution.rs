@@ -13,17 +13,29 @@ use super::var::{Mat, Scalar, Sym, VarTable};
 /// clarabel's termination status (mirrored so that callers need not depend on clarabel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum SolveStatus {
+    /// The solver has not run (the initial status).
     Unsolved,
+    /// Converged to full accuracy (`tol` of [`SolverSettings`](super::SolverSettings)).
     Solved,
+    /// A primal infeasibility certificate was found: no point satisfies the constraints.
     PrimalInfeasible,
+    /// A dual infeasibility certificate was found: the objective is unbounded below.
     DualInfeasible,
+    /// Converged to clarabel's reduced accuracy only.
     AlmostSolved,
+    /// A primal infeasibility certificate at reduced accuracy.
     AlmostPrimalInfeasible,
+    /// A dual infeasibility certificate at reduced accuracy.
     AlmostDualInfeasible,
+    /// The iteration limit (`max_iter`) was reached.
     MaxIterations,
+    /// The wall-clock limit (`time_limit`) was reached.
     MaxTime,
+    /// The solver stopped on a numerical failure (e.g. of its KKT factorisation).
     NumericalError,
+    /// The iterates stopped improving (typical of nearly singular problems).
     InsufficientProgress,
+    /// A user callback stopped the solver.
     CallbackTerminated,
 }
 
@@ -55,11 +67,16 @@ impl From<clarabel::solver::SolverStatus> for SolveStatus {
 /// `violation = required - value` (negative: satisfied with slack).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConstraintCheck {
+    /// Name of the constraint, as given when it was added (e.g. `(B.6)`).
     pub name: String,
+    /// What the constraint asks of its expression (sign of an LMI, equality, non-negativity).
     pub kind: ConstraintKind,
+    /// Smallest eigenvalue of `+-M(x)`, smallest entry, or minus the largest absolute entry,
+    /// as described above; in the constraint's own units.
     pub value: f64,
     /// The strict margin `eps` for `> 0` / `< 0`, else 0.
     pub required: f64,
+    /// `required - value`: positive when the requirement is missed, negative with slack.
     pub violation: f64,
     /// `verify_tol * scale`.
     pub tolerance: f64,
@@ -73,11 +90,13 @@ pub struct ConstraintCheck {
 pub struct Solution {
     pub(crate) vars: VarTable,
     pub(crate) x: Vec<f64>,
+    /// clarabel's termination status (`Solved`, or a stop accepted by the settings).
     pub status: SolveStatus,
     /// Interior-point iterations.
     pub iterations: u32,
-    /// clarabel's primal and dual residuals.
+    /// clarabel's primal residual at the returned point.
     pub r_prim: f64,
+    /// clarabel's dual residual at the returned point.
     pub r_dual: f64,
     /// Objective value at the returned point (0 for a feasibility problem).
     pub objective: f64,

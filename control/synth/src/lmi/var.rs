@@ -49,14 +49,17 @@ impl Sym {
 }
 
 impl Mat {
+    /// Number of rows.
     pub fn rows(&self) -> usize {
         self.0.rows
     }
 
+    /// Number of columns.
     pub fn cols(&self) -> usize {
         self.0.cols
     }
 
+    /// Rows x columns.
     pub fn shape(&self) -> Shape {
         self.0.shape()
     }
