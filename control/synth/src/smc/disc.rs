@@ -45,7 +45,9 @@ use crate::lmi::{Expr, Problem, SymBlocks};
 /// A disc `|z - center| < radius` inside the unit disc, with an optional gain bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscRegion {
+    /// Centre of the disc on the real axis of the z-plane (dimensionless).
     pub center: f64,
+    /// Radius of the disc; `|center| + radius <= 1` keeps it inside the unit disc.
     pub radius: f64,
     /// Require the per-sample gain `|C diag(Ts^2, Ts)| <= max_gain` ([`per_sample_gain`]).
     pub max_gain: Option<f64>,

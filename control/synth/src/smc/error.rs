@@ -30,8 +30,11 @@ pub enum SmcError {
     /// An argument of a design function outside its accepted range.
     #[error("`{field}` = {value}: expected {accepted}")]
     InvalidArgument {
+        /// Name of the argument (e.g. `ts`, `radius`, `reaching.q`).
         field: &'static str,
+        /// The rejected value, in the argument's own units.
         value: f64,
+        /// The accepted range, in words.
         accepted: &'static str,
     },
 
@@ -42,7 +45,9 @@ pub enum SmcError {
     /// The SDP of a design failed (infeasible request, solver trouble, failed check).
     #[error("{design}: {source}")]
     Lmi {
+        /// Which design ran the SDP (e.g. `Theorem 1 certificate`, `disc region`).
         design: &'static str,
+        /// The LMI layer's error.
         #[source]
         source: LmiError,
     },
@@ -54,8 +59,12 @@ pub enum SmcError {
          without a C that passes the Theorem 1 certificate (last trace(P Y) - n = {trace_gap:e})"
     )]
     CclNotConverged {
+        /// Why the CCL stopped (iteration limit, stalled trace, failed linearisation, ...).
         stop: CclStop,
+        /// Number of linearisation steps after the initial solve.
         iterations: usize,
+        /// `trace(P Y) - n` at the last step: how far the coupling `P Y = I` (D.19) was from
+        /// holding (0 when it holds; n = 2, the order of the sliding dynamics).
         trace_gap: f64,
     },
 
@@ -64,9 +73,13 @@ pub enum SmcError {
         "{design}: verified sliding dynamics A11 - A12 C have {what} {value}, required {required}"
     )]
     VerificationFailed {
+        /// Which design was checked (e.g. `LQR sliding surface`).
         design: &'static str,
+        /// The quantity checked (spectral radius, largest `|z - center|`, ...).
         what: &'static str,
+        /// Its verified value.
         value: f64,
+        /// The bound the design requires of it (e.g. 1 for Schur stability, the disc radius).
         required: f64,
     },
 }

@@ -24,17 +24,32 @@ pub enum SurfaceMethod {
     /// Theorem 1, (D.18)-(D.19), by cone complementarity linearisation; `radius < 1`: with the
     /// decay rate, every sliding eigenvalue inside `|z| < radius` (D.18 rho); `max_gain`: the
     /// per-sample gain `|C diag(Ts^2, Ts)|` bounded.
-    Theorem1 { radius: f64, max_gain: Option<f64> },
+    Theorem1 {
+        /// Decay radius of (D.18 rho), `0 < radius <= 1` (1: plain Schur stability).
+        radius: f64,
+        /// Bound on the per-sample gain `|C diag(Ts^2, Ts)|` (dimensionless), if asked.
+        max_gain: Option<f64>,
+    },
     /// Robust disc region `|z - center| < radius` for the sliding eigenvalues (convex after
     /// `W = C Y`); `max_gain` is the bound asked on `|C|`, `gain_bound` the one achieved.
     DiscRegion {
+        /// Centre of the disc on the real axis of the z-plane.
         center: f64,
+        /// Radius of the disc (`|center| + radius <= 1`).
         radius: f64,
+        /// Bound asked on the per-sample gain `|C diag(Ts^2, Ts)|`, if any.
         max_gain: Option<f64>,
+        /// The bound on `|C|` certified by the SDP (the minimised objective).
         gain_bound: f64,
     },
     /// LQR of the regular-form subsystem `z1(k+1) = A11 z1 + A12 z2`, `z2` as its input.
-    Lqr { q: Matrix2<f64>, r: f64 },
+    Lqr {
+        /// Weight on `z1` (position, velocity in regular-form coordinates), see
+        /// [`LqrWeights`](super::lqr::LqrWeights).
+        q: Matrix2<f64>,
+        /// Weight on `z2` (~ acceleration).
+        r: f64,
+    },
 }
 
 impl SurfaceMethod {
@@ -52,12 +67,19 @@ impl SurfaceMethod {
 /// Solver statistics of one SDP (from the LMI layer's [`Solution`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSummary {
+    /// clarabel's termination status (`Solved`, or a stop accepted after the check).
     pub status: SolveStatus,
+    /// Interior-point iterations.
     pub iterations: u32,
+    /// clarabel's primal residual.
     pub r_prim: f64,
+    /// clarabel's dual residual.
     pub r_dual: f64,
+    /// Objective at the returned point (0 for a feasibility problem).
     pub objective: f64,
+    /// clarabel's own solve time.
     pub solver_time: Duration,
+    /// Assembly, set-up, solve and verification.
     pub total_time: Duration,
     /// Largest relative violation of the independent eigenvalue check (negative: slack).
     pub worst_violation: f64,
@@ -81,7 +103,9 @@ impl From<&Solution> for SolverSummary {
 /// The iteration log of a CCL run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CclLog {
+    /// One entry per solve: the initial point, then each step `min trace(P_k Y + Y_k P)`.
     pub steps: Vec<CclStep>,
+    /// Why the CCL stopped (`Accepted`: a C passed the Theorem 1 certificate).
     pub stop: CclStop,
     /// `trace(P Y) - n` at the CCL's last point (its P, Y satisfy (D.19) only this well; the
     /// certificate's do exactly).
@@ -93,8 +117,11 @@ pub struct CclLog {
 /// Settings shared by the designs.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SurfaceSettings {
+    /// Settings of every SDP solve (design, CCL steps, Theorem 1 certificate).
     pub solver: SolverSettings,
+    /// Iteration limit and stopping rules of the CCL for Theorem 1.
     pub ccl: CclSettings,
+    /// Parameters of the reaching law (D.26) built on the surface.
     pub reaching: ReachingParams,
     /// The states the reaching-law bounds are taken over; `None`: [`OperatingEnvelope::of_rig`].
     pub envelope: Option<OperatingEnvelope>,
@@ -105,7 +132,9 @@ pub struct SurfaceSettings {
 pub struct SurfaceDesign {
     /// `"zoh"` or `"euler"` via [`DesignModel::as_str`].
     pub model: DesignModel,
+    /// Sampling period `Ts` of the design model [s].
     pub ts: f64,
+    /// How `C` was obtained, with the design's parameters.
     pub method: SurfaceMethod,
     /// `C` of (D.16) (regular-form coordinates).
     pub c: RowVector2<f64>,
@@ -117,14 +146,17 @@ pub struct SurfaceDesign {
     pub regular_form: RegularForm,
     /// Eigenvalues of `A11 - A12 C`, computed independently (real Schur form).
     pub sliding_eigenvalues: [Complex<f64>; 2],
+    /// Largest modulus of `sliding_eigenvalues` (nominal plant, D = 0; < 1: Schur stable).
     pub spectral_radius: f64,
     /// Largest spectral radius of (D.17) over [`UNCERTAINTY_SAMPLES`].
     pub robust_spectral_radius: f64,
     /// The SDP that produced `C` (disc region; the last CCL step for Theorem 1).
     pub solver: Option<SolverSummary>,
+    /// The CCL iterations (Theorem 1 designs only).
     pub ccl_log: Option<CclLog>,
     /// A point `(P = Y^-1, Y, psi, C)` satisfying (D.18)-(D.19) exactly, when one exists.
     pub theorem1: Option<Theorem1Certificate>,
+    /// The reaching law (D.26) for this surface, with its gains bounded over the envelope.
     pub reaching: ReachingLaw,
 }
 

@@ -76,13 +76,16 @@ use crate::lmi::{Expr, Mat, Problem, Scalar, SolverSettings, Sym, SymBlocks};
 pub struct Theorem1Certificate {
     /// `P = Y^-1`.
     pub p: Matrix2<f64>,
+    /// `Y > 0` of (D.18), scaled so that `Y >= I` ((D.18) is homogeneous in `(Y, psi)`).
     pub y: Matrix2<f64>,
+    /// The multiplier `psi > 0` of the norm-bounded uncertainty in (D.18).
     pub psi: f64,
     /// Largest eigenvalue of the (D.18) matrix at `(P, Y, psi, C)`, evaluated with nalgebra
     /// (< 0).
     pub d18_max_eigenvalue: f64,
     /// Largest eigenvalue of `Acl(D)' P Acl(D) - P` (D.21) over the sampled `D` (< 0).
     pub lyapunov_max_eigenvalue: f64,
+    /// Statistics of the SDP in `(Y, psi)` that found the point.
     pub solver: SolverSummary,
 }
 
