@@ -44,6 +44,7 @@ pub enum EhaDesignModel {
 /// The EHA H2 model-reference problem (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EhaH2Plant {
+    /// The linear EHA model the generalised plant is built from.
     pub model: EhaDesignModel,
     /// Reference model pole `a` (rad/s).
     pub reference_bandwidth: f64,

@@ -13,8 +13,11 @@ pub enum SynthError {
     /// A setting or builder argument outside its accepted range.
     #[error("`{field}` = {value}: expected {accepted}")]
     InvalidArgument {
+        /// Name of the setting or argument (e.g. `back_off`, `reference_bandwidth`).
         field: &'static str,
+        /// The rejected value, formatted.
         value: String,
+        /// The accepted range, in words.
         accepted: &'static str,
     },
 
@@ -26,10 +29,15 @@ pub enum SynthError {
          {threshold:.3e}); every mode with |z| >= 1 must be reachable from the control"
     )]
     NotStabilisable {
+        /// Real part of the mode `z` (an eigenvalue of the scaled A, `|z| >= 1`).
         re: f64,
+        /// Imaginary part of `z`.
         im: f64,
+        /// `|z|`.
         modulus: f64,
+        /// Smallest singular value of `[A - zI, B2]` (PBH test, scaled plant).
         sigma: f64,
+        /// The value below which `sigma` counts as zero (relative tolerance times the norms).
         threshold: f64,
     },
 
@@ -40,10 +48,15 @@ pub enum SynthError {
          {threshold:.3e}); every mode with |z| >= 1 must be seen by the measurement"
     )]
     NotDetectable {
+        /// Real part of the mode `z` (an eigenvalue of the scaled A, `|z| >= 1`).
         re: f64,
+        /// Imaginary part of `z`.
         im: f64,
+        /// `|z|`.
         modulus: f64,
+        /// Smallest singular value of `[A - zI; C2]` (PBH test, scaled plant).
         sigma: f64,
+        /// The value below which `sigma` counts as zero (relative tolerance times the norms).
         threshold: f64,
     },
 
@@ -55,7 +68,12 @@ pub enum SynthError {
          D12 (.) D21 has norm {residual:.3e} (D11 norm {d11_norm:.3e}); the design needs D11 in \
          the range of D12 and the row space of D21"
     )]
-    FeedthroughNotCancellable { residual: f64, d11_norm: f64 },
+    FeedthroughNotCancellable {
+        /// Norm of the part of `D11` that no `D12 R D21` can cancel (least-squares residual).
+        residual: f64,
+        /// Norm of `D11`, for scale.
+        d11_norm: f64,
+    },
 
     /// The LMI layer failed (building, solving, or its own check of the returned point).
     #[error("H2 LMIs (B.5)-(B.8): {0}")]
@@ -67,8 +85,12 @@ pub enum SynthError {
          .. {sigma_max:.3e}); expected a condition number below {max_condition:.1e}"
     )]
     SingularCoupling {
+        /// Smallest singular value of `S - Y X` (scaled units).
         sigma_min: f64,
+        /// Largest singular value of `S - Y X`.
         sigma_max: f64,
+        /// The accepted limit on `sigma_max / sigma_min`
+        /// ([`MAX_COUPLING_CONDITION`](super::reconstruct::MAX_COUPLING_CONDITION)).
         max_condition: f64,
     },
 
@@ -79,7 +101,9 @@ pub enum SynthError {
          (solver status {status:?})"
     )]
     ClosedLoopUnstable {
+        /// Spectral radius of the closed loop on the unscaled plant (`>= 1`).
         spectral_radius: f64,
+        /// The solver status of the point the controller came from.
         status: SolveStatus,
     },
 
@@ -89,8 +113,11 @@ pub enum SynthError {
          pole radius {radius:.9} (solver status {status:?})"
     )]
     PoleRadiusNotMet {
+        /// Spectral radius of the closed loop on the unscaled plant.
         spectral_radius: f64,
+        /// The requested pole radius `exp(-decay_rate ts)`.
         radius: f64,
+        /// The solver status of the point the controller came from.
         status: SolveStatus,
     },
 
@@ -100,9 +127,13 @@ pub enum SynthError {
          than the relative tolerance {tolerance:.1e} (solver status {status:?})"
     )]
     BoundNotMet {
+        /// Closed-loop H2 norm from w to e1 computed independently by eha-control, plant units.
         verified: f64,
+        /// The LMI's bound `sqrt(trace W)` (B.5), plant units.
         bound: f64,
+        /// Relative tolerance allowed between the two.
         tolerance: f64,
+        /// The solver status of the point the controller came from.
         status: SolveStatus,
     },
 
@@ -112,7 +143,12 @@ pub enum SynthError {
         "verification: closed-loop H2 norm {verified:.9e} is below the lower bound {lower_bound:.9e} \
          that no controller can beat"
     )]
-    BelowLowerBound { verified: f64, lower_bound: f64 },
+    BelowLowerBound {
+        /// Closed-loop H2 norm computed by eha-control, plant units.
+        verified: f64,
+        /// The controller-independent lower bound ([`h2_lower_bound`](super::h2_lower_bound)).
+        lower_bound: f64,
+    },
 
     /// A closed-loop analysis (eha-control) failed.
     #[error("analysis: {0}")]

@@ -36,25 +36,45 @@ use nalgebra::DMatrix;
 use crate::lmi::{Expr, LmiError, Mat, Objective, Problem, Scalar, Sym, SymBlocks};
 
 /// Names of the constraints, as they appear in errors.
+///
+/// (B.6): the output part of the extended H2 characterisation, `W` bounding the output
+/// Gramian term.
 pub const LMI_B6: &str = "(B.6) W > C1 G (G + G' - P)^-1 G' C1'";
+/// (B.7): the extended discrete Lyapunov inequality of the closed loop (after the congruence
+/// with `T`).
 pub const LMI_B7: &str = "(B.7) extended discrete Lyapunov inequality";
+/// (B.8): no direct feedthrough from w to e1 in the closed loop.
 pub const EQ_B8: &str = "(B.8) D11 + D12 R D21 = 0";
+/// The bound `(B.6) <= kappa I` that keeps the certificate bounded (README, "Same answer on
+/// every CPU").
 pub const BOUND_B6: &str = "certificate bound (B.6) <= kappa I";
+/// The bound `(B.7) <= kappa I`.
 pub const BOUND_B7: &str = "certificate bound (B.7) <= kappa I";
 
 /// The decision variables of (B.5)-(B.8).
 #[derive(Debug, Clone, Copy)]
 pub struct H2Variables {
+    /// `P` (n x n, symmetric): (1,1) block of `T' Pcl T`.
     pub p: Sym,
+    /// `H` (n x n, symmetric): (2,2) block of `T' Pcl T`.
     pub h: Sym,
+    /// `W` (ne1 x ne1, symmetric): `trace(W)` (B.5) bounds the squared H2 norm.
     pub w: Sym,
+    /// `X` (n x n): the (1,1) block of the slack matrix `G`.
     pub x: Mat,
+    /// `Y` (n x n): from the first block column of `G^-1`.
     pub y: Mat,
+    /// `S = Y X + V U` (n x n).
     pub s: Mat,
+    /// `J` (n x n): off-diagonal block of `T' Pcl T`.
     pub j: Mat,
+    /// `Q` (n x n): the change of variables for `Ak` (module doc).
     pub q: Mat,
+    /// `L = Dk C2 X + Ck U` (nu x n).
     pub l: Mat,
+    /// `F = Y B2 Dk + V Bk` (n x ny).
     pub f: Mat,
+    /// `R = Dk` (nu x ny).
     pub r: Mat,
     /// The centring margin `t` (only in the centred problem, see [`build`]).
     pub margin: Option<Scalar>,

@@ -96,7 +96,11 @@ pub const CERTIFICATE_BOUND: f64 = 1e3;
 /// One way to solve the problem: certificate bound and back-off.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Strategy {
+    /// `kappa` of `(B.6), (B.7) <= kappa I` in scaled units, or `None` for no bound
+    /// (see [`H2Settings::certificate_bound`]).
     pub certificate_bound: Option<f64>,
+    /// Relative back-off `delta` from the optimum `mu*` of (B.5), or `None` for the optimal
+    /// point itself (see [`H2Settings::back_off`]).
     pub back_off: Option<f64>,
 }
 
@@ -116,7 +120,9 @@ impl std::fmt::Display for Strategy {
 /// A strategy that failed before the one that gave the design, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Retry {
+    /// The strategy that was tried.
     pub strategy: Strategy,
+    /// Its failure, formatted (a [`SynthError`]).
     pub error: String,
 }
 
@@ -224,8 +230,11 @@ impl H2Settings {
 pub struct SolverRecord {
     /// `Solved` or (accepted after verification) `AlmostSolved`.
     pub status: SolveStatus,
+    /// Interior-point iterations.
     pub iterations: u32,
+    /// clarabel's primal residual.
     pub r_prim: f64,
+    /// clarabel's dual residual.
     pub r_dual: f64,
     /// `trace(W)` of the scaled problem.
     pub objective: f64,
@@ -255,9 +264,13 @@ impl From<&Solution> for SolverRecord {
 /// A verified H2 model-reference controller (B.3): `xk+ = Ak xk + Bk e2`, `u = Ck xk + Dk e2`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct H2Design {
+    /// `Ak` (n x n): controller state transition, unscaled.
     pub ak: DMatrix<f64>,
+    /// `Bk` (n x ny): measurement `e2` into the controller state, unscaled.
     pub bk: DMatrix<f64>,
+    /// `Ck` (nu x n): controller state to the control `u`, unscaled.
     pub ck: DMatrix<f64>,
+    /// `Dk` (nu x ny): direct feedthrough from `e2` to `u` (`R` of (B.8)), unscaled.
     pub dk: DMatrix<f64>,
     /// `sqrt(trace W)` of (B.5) at the point the controller comes from, in the plant's units:
     /// the LMI's bound on the closed-loop H2 norm.

@@ -24,10 +24,15 @@ pub const MAX_COUPLING_CONDITION: f64 = 1e12;
 /// A full-order controller `(Ak, Bk, Ck, Dk)` and the condition number of `S - Y X`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reconstructed {
+    /// `Ak` (n x n), in the scaled plant's coordinates.
     pub ak: DMatrix<f64>,
+    /// `Bk` (n x ny), scaled coordinates.
     pub bk: DMatrix<f64>,
+    /// `Ck` (nu x n), scaled coordinates.
     pub ck: DMatrix<f64>,
+    /// `Dk = R` (nu x ny), scaled coordinates.
     pub dk: DMatrix<f64>,
+    /// Condition number of `S - Y X = V U` (at most [`MAX_COUPLING_CONDITION`]).
     pub coupling_condition: f64,
 }
 

@@ -32,6 +32,7 @@ pub struct Solved {
 /// One attempt to locate the optimum: its tolerance and, if it stopped short, why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocateAttempt {
+    /// clarabel's tolerance for this attempt (`max(tol, f delta)`, finer attempts first).
     pub tol: f64,
     /// `None` for the attempt that succeeded.
     pub failure: Option<LmiError>,
