@@ -32,7 +32,9 @@ use crate::lmi::{
 /// The two symmetric variables whose product should be the identity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CclPair {
+    /// `X` (n x n), e.g. `P` of (C.15)-(C.17) or `Y` of (D.18)-(D.19).
     pub x: Sym,
+    /// `Y` (n x n), meant to equal `X^-1` (`Q` in Appendix C, `P` in Appendix D).
     pub y: Sym,
 }
 
@@ -74,8 +76,11 @@ pub struct CclStep {
     pub objective: Option<f64>,
     /// `trace(X_k Y_k) - n` (>= 0 up to solver accuracy; 0 iff `X_k Y_k = I`).
     pub trace_gap: f64,
+    /// clarabel's status for this solve.
     pub status: SolveStatus,
+    /// Interior-point iterations of this solve.
     pub solver_iterations: u32,
+    /// Wall time of this solve (assembly, clarabel, the check).
     pub solve_time: Duration,
     /// Whether the callback accepted this point.
     pub accepted: bool,
@@ -90,6 +95,7 @@ pub enum CclStop {
     TraceGap,
     /// The objective stopped decreasing before the trace gap closed.
     Stalled,
+    /// `max_iter` linearised solves without acceptance.
     MaxIterations,
     /// A linearised solve failed (the initial feasibility solve returns the error instead).
     SolverFailed(LmiError),
@@ -98,7 +104,9 @@ pub enum CclStop {
 /// The outcome of [`ccl`].
 #[derive(Debug, Clone)]
 pub struct CclReport<T> {
+    /// One entry per solve, the initial feasibility solve first.
     pub steps: Vec<CclStep>,
+    /// Why the iteration stopped.
     pub stop: CclStop,
     /// What the callback returned for the point it accepted.
     pub accepted: Option<T>,

@@ -97,6 +97,7 @@ impl Default for CclDesignSettings {
 }
 
 impl CclDesignSettings {
+    /// Checks every field; the error names the field, its value and what is accepted.
     pub fn validate(&self) -> Result<(), HinfError> {
         let in_unit = |field: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 && v < 1.0 {
@@ -145,13 +146,19 @@ pub enum CclStart {
 /// What the LMI layer reported for one solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverRecord {
+    /// clarabel's termination status.
     pub status: SolveStatus,
+    /// Interior-point iterations.
     pub iterations: u32,
+    /// clarabel's primal residual.
     pub r_prim: f64,
+    /// clarabel's dual residual.
     pub r_dual: f64,
+    /// Objective at the returned point (for a CCL step its linearised trace).
     pub objective: f64,
     /// Largest relative violation of the independent eigenvalue check (negative: slack).
     pub worst_violation: f64,
+    /// Wall time of the solve: assembly, set-up, clarabel and the check.
     pub solve_time: Duration,
 }
 
@@ -189,6 +196,7 @@ pub struct CclOuterStep {
 /// The iteration log of the CCL method.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CclLog {
+    /// One entry per gamma tried by the outer loop, in order.
     pub outer: Vec<CclOuterStep>,
     /// SDPs solved in total.
     pub sdp_solves: usize,
@@ -196,6 +204,7 @@ pub struct CclLog {
     pub solver: Option<SolverRecord>,
     /// State and gain scalings used (x = T xs with T = diag(state_scales), K = s .* Ks).
     pub state_scales: [f64; 5],
+    /// `s`: scale of each gain `[Kp Ki Kff]` (`K = s .* Ks`).
     pub gain_scales: [f64; 3],
 }
 

@@ -13,8 +13,11 @@ pub enum HinfError {
     /// A weight of (C.11)/(C.13) outside its accepted range.
     #[error("weight `{field}` = {value}: expected {accepted}")]
     InvalidWeight {
+        /// Name of the weight (a field of [`HinfWeights`](super::HinfWeights)).
         field: &'static str,
+        /// The rejected value.
         value: f64,
+        /// The accepted range, in words.
         accepted: &'static str,
     },
 
@@ -28,16 +31,22 @@ pub enum HinfError {
     /// A setting outside its accepted range.
     #[error("setting `{field}` = {value}: expected {accepted}")]
     InvalidSetting {
+        /// Name of the setting (e.g. `max_iter`, `model.ts`).
         field: &'static str,
+        /// The rejected value, formatted.
         value: String,
+        /// The accepted range, in words.
         accepted: &'static str,
     },
 
     /// A design-model matrix with a NaN or an infinity.
     #[error("design model `{matrix}` entry {index} = {value}: expected a finite number")]
     NonFiniteModel {
+        /// Which matrix of the discrete model (`a`, `b`, `c`).
         matrix: &'static str,
+        /// Column-major index of the entry.
         index: usize,
+        /// The entry (NaN or an infinity).
         value: f64,
     },
 
@@ -49,9 +58,13 @@ pub enum HinfError {
          [Abar - zI, Bbar] is {sigma:.3e}); every mode with |z| >= 1 must be reachable"
     )]
     NotStabilisable {
+        /// Real part of the mode `z` (an eigenvalue of `Abar`, `|z| >= 1`).
         re: f64,
+        /// Imaginary part of `z`.
         im: f64,
+        /// `|z|`.
         modulus: f64,
+        /// Smallest singular value of `[Abar - zI, Bbar]` (PBH test; ~0: unreachable).
         sigma: f64,
     },
 
@@ -62,15 +75,21 @@ pub enum HinfError {
         k[0], k[1], k[2]
     )]
     StartNotStabilising {
+        /// The start gain `K = [Kp Ki Kff]` of (C.12).
         k: [f64; 3],
+        /// Where it came from (`given`, `Ziegler-Nichols PI`, ...).
         origin: &'static str,
+        /// Spectral radius of the closed loop (C.14) with `k` (`>= 1`).
         spectral_radius: f64,
     },
 
     /// No stabilising start gain could be found (the Ziegler-Nichols rule failed and no start
     /// was given).
     #[error("no stabilising start gain: {reason}")]
-    NoStabilisingStart { reason: String },
+    NoStabilisingStart {
+        /// Why the Ziegler-Nichols rule gave no stabilising gain.
+        reason: String,
+    },
 
     /// A figure reported by the synthesis disagrees with the independent computation.
     #[error(
@@ -78,9 +97,13 @@ pub enum HinfError {
          {verified:.9e} (relative tolerance {tolerance:.1e})"
     )]
     VerificationMismatch {
+        /// The figure compared (e.g. the H-inf norm of a run).
         what: &'static str,
+        /// The value the synthesis reported.
         reported: f64,
+        /// The value eha-control computed independently.
         verified: f64,
+        /// Relative tolerance allowed between the two.
         tolerance: f64,
     },
 

@@ -63,7 +63,9 @@ pub enum HinfMethod {
 /// The iteration log of either method.
 #[derive(Debug, Clone, PartialEq)]
 pub enum HinfLog {
+    /// The outer gamma sequence of the CCL method with each CCL's log.
     Ccl(CclLog),
+    /// The BFGS runs of the nonsmooth method.
     Nonsmooth(NonsmoothLog),
 }
 
@@ -83,15 +85,20 @@ pub struct HinfDesign {
     pub spectral_radius: f64,
     /// Every independent figure.
     pub verification: Verification,
+    /// The method that produced `k`.
     pub method: HinfMethod,
+    /// The design model the gain was synthesised and verified on.
     pub model: DesignModel,
+    /// The weights of (C.11)/(C.13).
     pub weights: HinfWeights,
     /// The stabilising gain the method started from (for the nonsmooth method: of its best
     /// run) and its verified norm.
     pub start: [f64; 3],
+    /// Verified closed-loop H-inf norm of `start`.
     pub start_gamma: f64,
     /// CCL: SDPs solved (certificates included); nonsmooth: BFGS iterations over all runs.
     pub iterations: usize,
+    /// The method's iteration log.
     pub log: HinfLog,
     /// Wall time of the whole design.
     pub elapsed: Duration,

@@ -53,6 +53,7 @@ impl Default for NonsmoothSettings {
 }
 
 impl NonsmoothSettings {
+    /// Checks every field; the error names the field, its value and what is accepted.
     pub fn validate(&self) -> Result<(), HinfError> {
         if self.max_iter == 0 {
             return Err(HinfError::InvalidSetting {
@@ -84,11 +85,13 @@ impl NonsmoothSettings {
 /// One BFGS iteration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NonsmoothStep {
+    /// 1, 2, ... within the run.
     pub iteration: usize,
     /// Peak gain after the step (this module's evaluation).
     pub gamma: f64,
     /// Peak frequency (rad/s).
     pub peak_frequency: f64,
+    /// The gain `[Kp Ki Kff]` of (C.12) after the step.
     pub k: [f64; 3],
     /// Line-search step length t (the step is `t d`).
     pub step_length: f64,
@@ -106,32 +109,39 @@ pub enum NonsmoothStop {
     /// The line search failed after every allowed reset (at a kink of f, typically a local
     /// minimiser where two frequency peaks are equal).
     LineSearchFailed,
+    /// `max_iter` iterations without convergence.
     MaxIterations,
 }
 
 /// One run from one start.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NonsmoothRun {
+    /// The stabilising start gain `[Kp Ki Kff]`.
     pub start: [f64; 3],
     /// Where the start came from ("Ziegler-Nichols PI", "given", ...).
     pub origin: &'static str,
     /// Verified norm of the start (eha-control).
     pub start_gamma: f64,
+    /// The gain the run ended with.
     pub k: [f64; 3],
     /// Final peak gain (this module's evaluation).
     pub gamma: f64,
     /// The same verified by eha-control (Hamiltonian bisection).
     pub gamma_verified: f64,
+    /// BFGS iterations.
     pub iterations: usize,
     /// Objective evaluations (peak search + gradient).
     pub evaluations: usize,
+    /// Why the run stopped.
     pub stop: NonsmoothStop,
+    /// Every iteration, in order.
     pub history: Vec<NonsmoothStep>,
 }
 
 /// The iteration log of the nonsmooth method.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NonsmoothLog {
+    /// One run per start gain (default and given starts), in order.
     pub runs: Vec<NonsmoothRun>,
     /// Index of the best run.
     pub best: usize,

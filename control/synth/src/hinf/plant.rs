@@ -125,12 +125,15 @@ impl HinfProblem {
         Ok(problem)
     }
 
+    /// The discrete plant model the problem was built from.
     pub fn model(&self) -> &DiscreteModel {
         &self.model
     }
+    /// Which design model that is.
     pub fn kind(&self) -> DesignModel {
         self.kind
     }
+    /// The weights of (C.11)/(C.13).
     pub fn weights(&self) -> &HinfWeights {
         &self.weights
     }
@@ -141,6 +144,7 @@ impl HinfProblem {
     pub(crate) fn output(&self) -> &PerformanceOutput {
         &self.output
     }
+    /// Sampling period of the model [s].
     pub fn ts(&self) -> f64 {
         self.model.ts
     }

@@ -16,7 +16,10 @@ pub use meta::TOOL;
 /// Appendix B (a design-only configuration).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Target {
+    /// The EHA rig, from a full rig configuration (plant parameters, sampling period).
     Eha(Box<Config>),
+    /// The valve-controlled hydraulic positioning system (HPCS) of Appendix B, from a
+    /// design-only configuration (H2 design only).
     Hpcs(HpcsConfig),
 }
 
@@ -32,6 +35,8 @@ impl Target {
         Self::from_toml_str(&text, &origin)
     }
 
+    /// Parses a configuration from TOML text, as [`Target::load`] does; `origin` names the
+    /// source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Target, ConfigError> {
         let is_hpcs = text
             .parse::<toml::Table>()
@@ -85,6 +90,7 @@ pub enum Method {
 }
 
 impl Method {
+    /// The methods for the EHA rig, in the order `--method all` runs them.
     pub const EHA: [Method; 9] = [
         Method::HinfNonsmooth,
         Method::HinfCcl,
@@ -142,7 +148,9 @@ impl Default for Options {
 #[derive(Debug, thiserror::Error)]
 #[error("{method}: {message}")]
 pub struct ToolError {
+    /// The method's command-line name ([`Method::name`]).
     pub method: &'static str,
+    /// What went wrong, formatted from the design's typed error.
     pub message: String,
 }
 
@@ -158,7 +166,9 @@ impl ToolError {
 /// A finished synthesis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Synthesis {
+    /// The method that ran.
     pub method: Method,
+    /// The gains file with the verified figures, ready to write.
     pub file: GainsFile,
     /// Wall time of the design and its verification.
     pub elapsed: Duration,
