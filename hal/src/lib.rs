@@ -1,5 +1,5 @@
 #![doc = include_str!("../README.md")]
-#![allow(missing_docs)] // TODO(issue 11): warn once shm/ and msg.rs are documented
+#![warn(missing_docs)]
 
 #[cfg(feature = "conformance")]
 pub mod conformance;

@@ -56,6 +56,7 @@ pub const SAMPLE_VALID: u32 = 1 << 0;
 #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("eha::Sample/1"))]
 #[repr(C)]
 pub struct SampleMsg {
+    /// Sample number: 0 after `Reset`, one more per period.
     pub seq: u64,
     /// Rig time of the sample [ns] since the start of the run.
     pub t_ns: u64,
@@ -63,6 +64,7 @@ pub struct SampleMsg {
     pub counts: i64,
     /// `SAMPLE_VALID` and future status bits.
     pub flags: u32,
+    /// Padding to a multiple of 8 bytes; always 0.
     pub _reserved: u32,
 }
 
@@ -72,11 +74,18 @@ pub struct SampleMsg {
 #[cfg_attr(feature = "shm", derive(ZeroCopySend), type_name("eha::Truth/1"))]
 #[repr(C)]
 pub struct TruthMsg {
+    /// Sequence number of the sample this truth belongs to.
     pub seq: u64,
+    /// Rig time of that sample [ns] since the start of the run.
     pub t_ns: u64,
+    /// True piston position [m], before encoder quantisation and noise.
     pub x: f64,
+    /// True piston velocity [m/s].
     pub v: f64,
+    /// Pressure in chamber 1 [Pa].
     pub p1: f64,
+    /// Pressure in chamber 2 [Pa].
     pub p2: f64,
+    /// The command the plant actually received, after DAC quantisation and saturation [V].
     pub u_applied: f64,
 }

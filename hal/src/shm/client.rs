@@ -30,6 +30,8 @@ use crate::{
 pub struct ShmConfig {
     /// Names the services (`backend.sim.instance`).
     pub instance: String,
+    /// Whether the simulator runs in lockstep or real time (`backend.sim.mode`); must match
+    /// the simulator's, or `connect` fails with `ShmError::ModeMismatch`.
     pub mode: ShmMode,
     /// Encoder resolution [m per count] (`sensor.resolution`), to turn counts into metres.
     pub resolution_m: f64,
@@ -259,6 +261,7 @@ impl ShmRig {
         })
     }
 
+    /// The settings this rig was connected with.
     pub fn config(&self) -> &ShmConfig {
         &self.cfg
     }

@@ -26,6 +26,7 @@ pub struct InstanceName {
 }
 
 impl InstanceName {
+    /// Copies `s`, cut to at most 64 bytes at a character boundary; never fails.
     pub fn new(s: &str) -> Self {
         let mut end = s.len().min(MAX_INSTANCE_LEN);
         while !s.is_char_boundary(end) {
@@ -39,6 +40,7 @@ impl InstanceName {
         }
     }
 
+    /// The stored name (possibly cut short, see [`new`](Self::new)).
     pub fn as_str(&self) -> &str {
         // Built from a `&str` cut at a character boundary.
         core::str::from_utf8(&self.bytes[..usize::from(self.len)]).unwrap_or("")
@@ -60,10 +62,15 @@ impl fmt::Debug for InstanceName {
 /// Which service of an instance an error is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
+    /// `eha/I/command`, the blackboard carrying the commands.
     Command,
+    /// `eha/I/command/wake`, the event that wakes the simulator after a command.
     CommandWake,
+    /// `eha/I/sample`, the publish-subscribe service of the encoder samples.
     Sample,
+    /// `eha/I/truth`, the publish-subscribe service of the simulator's true state.
     Truth,
+    /// `eha/I/sample/wake`, the event that wakes the client after a publication.
     SampleWake,
 }
 
@@ -82,17 +89,30 @@ impl fmt::Display for Channel {
 /// The iceoryx2 failure underneath an [`ShmError::Ipc`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IpcCause {
+    /// Creating the client's iceoryx2 node failed.
     Node(NodeCreationFailure),
+    /// Opening the `command` blackboard failed.
     OpenBoard(BlackboardOpenError),
+    /// Opening a publish-subscribe service (`sample` or `truth`) failed.
     OpenService(PublishSubscribeOpenError),
+    /// Opening an event service (`command/wake` or `sample/wake`) failed.
     OpenEvent(EventOpenError),
+    /// Creating the writer of the `command` blackboard failed.
     Writer(WriterCreateError),
+    /// Getting the handle of the command entry failed (wrong key or value type: another
+    /// protocol version).
     Entry(EntryHandleMutError),
+    /// Creating a subscriber of `sample` or `truth` failed.
     Subscriber(SubscriberCreateError),
+    /// Creating the notifier of `command/wake` failed.
     Notifier(NotifierCreateError),
+    /// Creating the listener of `sample/wake` failed.
     Listener(ListenerCreateError),
+    /// Receiving a sample or truth message failed.
     Receive(ReceiveError),
+    /// Notifying the simulator on `command/wake` failed.
     Notify(NotifierNotifyError),
+    /// Waiting on `sample/wake` failed.
     Wait(ListenerWaitError),
 }
 
@@ -120,32 +140,54 @@ impl fmt::Display for IpcCause {
 #[non_exhaustive]
 pub enum ShmError {
     #[error("instance name {instance:?}: expected 1 to 64 characters from A-Z a-z 0-9 _ -")]
-    InvalidInstance { instance: InstanceName },
+    /// The instance name is empty, longer than 64 characters, or has characters outside
+    /// `A-Z a-z 0-9 _ -`; no service was opened.
+    InvalidInstance {
+        /// The rejected name (cut to 64 bytes).
+        instance: InstanceName,
+    },
     #[error("shm config `{field}` = {value}: expected {expected}")]
+    /// A field of [`ShmConfig`](super::ShmConfig) is out of range; nothing was connected.
     InvalidConfig {
+        /// Name of the offending field, e.g. `resolution_m`.
         field: &'static str,
+        /// Its value, in the field's unit (seconds for durations).
         value: f64,
+        /// What the field must be instead.
         expected: &'static str,
     },
     #[error(
         "no simulator serving instance {instance} (waited {waited_ms} ms): is eha-sim running?"
     )]
+    /// No simulator served the instance within `connect_timeout`.
     NoSimulator {
+        /// The instance the client tried to connect to.
         instance: InstanceName,
+        /// How long the client waited [ms].
         waited_ms: u64,
     },
     #[error(
         "instance {instance} already has a client (only one may drive a simulator): \
          is another ehad connected?"
     )]
-    InstanceBusy { instance: InstanceName },
+    /// Another client already writes the instance's `command` blackboard (a simulator
+    /// serves one client at a time).
+    InstanceBusy {
+        /// The instance that is taken.
+        instance: InstanceName,
+    },
     #[error(
         "the simulator serving instance {instance} has an incompatible `{channel}` service \
          ({cause}): build eha-sim and ehad from the same sources"
     )]
+    /// A service of the instance exists but with other settings or payload types: the
+    /// simulator speaks another protocol version.
     Incompatible {
+        /// The instance whose simulator is incompatible.
         instance: InstanceName,
+        /// The service that did not match.
         channel: Channel,
+        /// What iceoryx2 reported when opening it.
         cause: IpcCause,
     },
     #[error(
@@ -153,32 +195,71 @@ pub enum ShmError {
          give both the same backend.sim.mode",
         mode.name()
     )]
+    /// The simulator runs in the other mode (its `eha.mode` attribute differs).
     ModeMismatch {
+        /// The instance whose simulator runs in the other mode.
         instance: InstanceName,
+        /// The mode this client expected.
         mode: ShmMode,
     },
     #[error("the simulator serving instance {instance} went away")]
-    SimulatorGone { instance: InstanceName },
+    /// The simulator that served the instance exited or died after the client connected.
+    SimulatorGone {
+        /// The instance that lost its simulator.
+        instance: InstanceName,
+    },
     #[error("no sample {expected_seq} within {waited_ms} ms")]
-    Timeout { expected_seq: u64, waited_ms: u64 },
+    /// The simulator is alive but no sample arrived in time: in lockstep the period's sample
+    /// did not come within `sample_timeout`; in real time no new sample came for that long.
+    Timeout {
+        /// Sequence number of the sample waited for.
+        expected_seq: u64,
+        /// How long the client waited [ms].
+        waited_ms: u64,
+    },
     #[error("sample sequence gap: expected {expected}, got {got}")]
-    SequenceGap { expected: u64, got: u64 },
+    /// A sample arrived with another sequence number than the one expected (samples were
+    /// lost or the simulator was reset); the client has resynchronised on it and reports
+    /// the gap once.
+    SequenceGap {
+        /// Sequence number the client expected.
+        expected: u64,
+        /// Sequence number that arrived instead.
+        got: u64,
+    },
     #[error("`{op}` refused in state {state:?}: {needs}")]
+    /// An operation was called in a lifecycle state that does not allow it.
     NotActive {
+        /// The refused operation, e.g. `write`.
         op: &'static str,
+        /// The state the rig was in.
         state: LifecycleState,
+        /// What the operation requires, e.g. the state to reach first.
         needs: &'static str,
     },
     #[error("pump command {volts} V is not a finite number")]
-    NonFiniteCommand { volts: f64 },
+    /// A pump command was NaN or infinite; nothing was sent.
+    NonFiniteCommand {
+        /// The rejected command [V].
+        volts: f64,
+    },
     #[error(
         "period {seq} is already commanded: in lockstep read the next sample before writing again"
     )]
-    AlreadyCommanded { seq: u64 },
+    /// Lockstep: a second `write` in a period that already has its command; the period
+    /// ends with the first one.
+    AlreadyCommanded {
+        /// The period that was already commanded.
+        seq: u64,
+    },
     #[error("iceoryx2 failure on `{channel}` while {op}: {cause}")]
+    /// iceoryx2 failed underneath, for a reason other than those above.
     Ipc {
+        /// The service the failure is about.
         channel: Channel,
+        /// What the client was doing, e.g. `receiving`.
         op: &'static str,
+        /// The iceoryx2 error.
         cause: IpcCause,
     },
 }

@@ -64,6 +64,8 @@ pub enum ShmMode {
 }
 
 impl ShmMode {
+    /// The mode as the `eha.mode` attribute and the configuration spell it: `lockstep` or
+    /// `realtime`.
     pub fn name(self) -> &'static str {
         match self {
             ShmMode::Lockstep => "lockstep",
@@ -129,10 +131,15 @@ pub fn is_valid_instance(instance: &str) -> bool {
 /// The names of all services of one instance.
 #[derive(Debug, Clone)]
 pub struct ServiceNames {
+    /// `eha/I/command`: the blackboard holding the latest `CommandMsg` (daemon -> sim).
     pub command: ServiceName,
+    /// `eha/I/command/wake`: the event notified after every command (daemon -> sim).
     pub command_wake: ServiceName,
+    /// `eha/I/sample`: the publish-subscribe service of `SampleMsg` (sim -> daemon).
     pub sample: ServiceName,
+    /// `eha/I/truth`: the publish-subscribe service of `TruthMsg` (sim -> daemon).
     pub truth: ServiceName,
+    /// `eha/I/sample/wake`: the event notified after every publication (sim -> daemon).
     pub sample_wake: ServiceName,
 }
 
