@@ -9,11 +9,15 @@ use thiserror::Error;
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 #[error("DAC `{field}` = {value}: expected {expected}")]
 pub struct DacError {
+    /// The offending setting: `dac_bits` or `max_volts`.
     pub field: &'static str,
+    /// Its value (bits, or [V]).
     pub value: f64,
+    /// What the setting must be instead.
     pub expected: &'static str,
 }
 
+/// The simulated DAC: quantises a command to its codes and saturates it at its range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Dac {
     lsb: f64,
@@ -22,6 +26,7 @@ pub struct Dac {
 }
 
 impl Dac {
+    /// A DAC `bits` wide (2 to 24) over +/- `max_volts` [V] (finite, > 0).
     pub fn new(bits: u32, max_volts: f64) -> Result<Self, DacError> {
         if !(2..=24).contains(&bits) {
             return Err(DacError {
@@ -45,7 +50,7 @@ impl Dac {
         })
     }
 
-    /// Volts per code.
+    /// Volts per code [V]: `max_volts / 2^(bits-1)`.
     pub fn lsb(&self) -> f64 {
         self.lsb
     }

@@ -24,7 +24,9 @@ pub enum FaultKind {
 /// A point in a run: a period index or a time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RunTime {
+    /// A period index, counted from the last reset (`500`).
     Period(u64),
+    /// A run time [s] from the last reset (`0.5s`), rounded to the nearest period.
     Seconds(f64),
 }
 
@@ -41,9 +43,11 @@ impl RunTime {
 /// One fault and when it is active.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultSpec {
+    /// What the fault does to the reading.
     pub kind: FaultKind,
+    /// When the fault becomes active.
     pub start: RunTime,
-    /// `None`: until the next reset.
+    /// How long it stays active, measured from `start`; `None`: until the next reset.
     pub length: Option<RunTime>,
 }
 
@@ -53,7 +57,9 @@ pub struct FaultSpec {
     "fault `{input}`: {reason}; expected KIND@START[+LENGTH] with KIND nan, freeze or jump=METRES and START, LENGTH a period index (500) or seconds (0.5s)"
 )]
 pub struct FaultParseError {
+    /// The refused specification, as given.
     pub input: String,
+    /// What is wrong with it, e.g. `unknown fault kind`.
     pub reason: &'static str,
 }
 
@@ -127,11 +133,14 @@ pub struct FaultPlan {
 /// What the counter reports after the faults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Faulted {
+    /// Encoder counts from the reference mark, after any jump or freeze.
     pub counts: i64,
+    /// False when the reading is invalid (the sample goes out without `SAMPLE_VALID`).
     pub valid: bool,
 }
 
 impl FaultPlan {
+    /// Resolves `specs` to period indices for a plant period of `period` [s].
     pub fn new(specs: &[FaultSpec], period: f64) -> Self {
         let windows = specs
             .iter()
@@ -154,10 +163,12 @@ impl FaultPlan {
         }
     }
 
+    /// Whether the plan has no faults at all (every reading passes unchanged).
     pub fn is_empty(&self) -> bool {
         self.windows.is_empty()
     }
 
+    /// Forgets the reading held by a freeze, as at the start of a run; the plan stays.
     pub fn reset(&mut self) {
         self.frozen = None;
     }

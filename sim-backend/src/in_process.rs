@@ -17,18 +17,30 @@ use crate::rig::{Output, SimError, SimRig, SimRigConfig};
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 #[non_exhaustive]
 pub enum InProcessError {
+    /// An operation was called in a lifecycle state that does not allow it.
     #[error("`{op}` refused in state {state:?}: {needs}")]
     NotActive {
+        /// The refused operation, e.g. `write`.
         op: &'static str,
+        /// The state the rig was in.
         state: LifecycleState,
+        /// What the operation requires, e.g. the state to reach first.
         needs: &'static str,
     },
+    /// A pump command was NaN or infinite; nothing was applied.
     #[error("pump command {volts} V is not a finite number")]
-    NonFiniteCommand { volts: f64 },
+    NonFiniteCommand {
+        /// The rejected command [V].
+        volts: f64,
+    },
+    /// A second `write` in a period that already has its command.
     #[error(
         "period {seq} is already commanded: in lockstep read the next sample before writing again"
     )]
-    AlreadyCommanded { seq: u64 },
+    AlreadyCommanded {
+        /// The period that was already commanded.
+        seq: u64,
+    },
 }
 
 impl eha_hal::Error for InProcessError {
@@ -58,6 +70,7 @@ pub struct InProcessRig {
 }
 
 impl InProcessRig {
+    /// Builds the rig, unconfigured; `configure` resets it to sample 0.
     pub fn new(cfg: SimRigConfig) -> Result<Self, SimError> {
         let resolution = cfg.sensor.resolution;
         let max_volts = cfg.max_volts;

@@ -12,13 +12,17 @@ use crate::sensor::{Encoder, Noise, SensorError, SensorModel};
 /// Everything that defines a simulated rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimRigConfig {
+    /// Parameters and initial state of the truth plant (docs/plant.md §3).
     pub truth: TruthConfig,
     /// Plant period Ts [s]: one `step` advances the plant by this much.
     pub period: f64,
+    /// The encoder on the plant's output.
     pub sensor: SensorModel,
+    /// Width of the DAC on the plant's input [bits] (2 to 24).
     pub dac_bits: u32,
     /// DAC range +/- max_volts [V].
     pub max_volts: f64,
+    /// Faults injected into the sensor output (empty: none).
     pub faults: Vec<FaultSpec>,
 }
 
@@ -71,12 +75,16 @@ impl Default for SimRigConfig {
 /// Why a rig could not be built.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
+    /// The plant parameters are not meaningful.
     #[error(transparent)]
     Truth(#[from] TruthError),
+    /// The encoder settings are not meaningful.
     #[error(transparent)]
     Sensor(#[from] SensorError),
+    /// The DAC settings are not meaningful.
     #[error(transparent)]
     Dac(#[from] DacError),
+    /// The plant period [s] is not finite or shorter than 1 us.
     #[error("rig `period` = {0}: expected a finite period > 0 s of at least 1 us")]
     Period(f64),
 }
@@ -84,7 +92,9 @@ pub enum SimError {
 /// What the rig publishes for one period: the truth and the encoder sample of the same seq.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
+    /// The plant's true state, published on `eha/I/truth`.
     pub truth: TruthMsg,
+    /// What the encoder counter reports, published on `eha/I/sample`.
     pub sample: SampleMsg,
 }
 
@@ -103,6 +113,7 @@ pub struct SimRig {
 }
 
 impl SimRig {
+    /// Checks `cfg`, builds plant, DAC, encoder and fault plan, and resets the rig (seq 0).
     pub fn new(cfg: SimRigConfig) -> Result<Self, SimError> {
         if !(cfg.period.is_finite() && cfg.period >= 1e-6) {
             return Err(SimError::Period(cfg.period));
@@ -145,10 +156,12 @@ impl SimRig {
         Ok(rig)
     }
 
+    /// The configuration the rig was built with.
     pub fn config(&self) -> &SimRigConfig {
         &self.cfg
     }
 
+    /// Plant period Ts [s].
     pub fn period(&self) -> f64 {
         self.cfg.period
     }

@@ -12,21 +12,27 @@ use thiserror::Error;
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 #[error("sensor `{field}` = {value}: expected {expected}")]
 pub struct SensorError {
+    /// The offending setting: `resolution`, `delay_samples` or `noise.amplitude`.
     pub field: &'static str,
+    /// Its value ([m per count], periods, or [m]).
     pub value: f64,
+    /// What the setting must be instead.
     pub expected: &'static str,
 }
 
 /// Additive measurement noise [m].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Noise {
+    /// No noise: the reading is the quantised true position.
     None,
     /// Uniform on [-half_width, +half_width].
     Uniform {
+        /// Half the width of the distribution [m], finite and >= 0.
         half_width: f64,
     },
     /// Zero-mean Gaussian with standard deviation sigma.
     Gaussian {
+        /// Standard deviation [m], finite and >= 0.
         sigma: f64,
     },
 }
@@ -36,6 +42,7 @@ pub enum Noise {
 pub struct SensorModel {
     /// Encoder resolution [m per count].
     pub resolution: f64,
+    /// Noise added to the true position before quantisation.
     pub noise: Noise,
     /// Transport delay in whole periods.
     pub delay_samples: u32,
@@ -49,6 +56,7 @@ pub const MAX_DELAY_SAMPLES: u32 = 100_000;
 /// One raw reading of the counter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Reading {
+    /// Encoder counts from the reference mark (0 when not valid).
     pub counts: i64,
     /// False when the position was not finite (the counter has nothing sensible to report).
     pub valid: bool,
@@ -83,6 +91,8 @@ pub struct Encoder {
 }
 
 impl Encoder {
+    /// Checks `model` and allocates the delay line; the readings start invalid until the
+    /// first [`reset`](Self::reset).
     pub fn new(model: SensorModel) -> Result<Self, SensorError> {
         if !(model.resolution.is_finite() && model.resolution > 0.0) {
             return Err(SensorError {
@@ -145,6 +155,7 @@ impl Encoder {
         })
     }
 
+    /// The settings the encoder was built with.
     pub fn model(&self) -> &SensorModel {
         &self.model
     }

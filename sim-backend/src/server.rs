@@ -27,6 +27,7 @@ use crate::timing::AbsoluteClock;
 pub struct ServeConfig {
     /// Names the services.
     pub instance: String,
+    /// Lockstep (one period per command) or real time (free-running on the plant clock).
     pub mode: ShmMode,
     /// Lockstep: exit when a connected client has sent nothing for this long (`None`: never).
     pub peer_timeout: Option<Duration>,
@@ -53,23 +54,38 @@ pub enum ExitReason {
 /// Why the server could not start or go on.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimServeError {
+    /// The instance name (given here) is empty, too long or has characters outside
+    /// `A-Z a-z 0-9 _ -`.
     #[error("instance name {0:?}: expected 1 to 64 characters from A-Z a-z 0-9 _ -")]
     InvalidInstance(String),
+    /// The services of the instance (given here) exist already: another eha-sim serves it,
+    /// or a client still holds the services of one that has not exited.
     #[error(
         "instance {0} is already served by another eha-sim (or a client still holds the \
          services of one that has not exited)"
     )]
     AlreadyServed(String),
+    /// iceoryx2 failed underneath.
     #[error("instance {instance}: iceoryx2 failure while {op}: {detail}")]
     Ipc {
+        /// The instance being served.
         instance: String,
+        /// What the server was doing, e.g. `creating the node`.
         op: &'static str,
+        /// The iceoryx2 error, formatted.
         detail: String,
     },
+    /// A duration of [`ServeConfig`] that must be positive is zero (its name is given).
     #[error("{0} must be longer than zero")]
     ZeroDuration(&'static str),
+    /// The spin window is longer than `protocol::MAX_SPIN`.
     #[error("spin window {spin_us} us: expected at most {max_us} us (0: block at once)")]
-    SpinTooLong { spin_us: u128, max_us: u128 },
+    SpinTooLong {
+        /// The requested window [us].
+        spin_us: u128,
+        /// The longest accepted window [us].
+        max_us: u128,
+    },
 }
 
 /// Counters of a serving run.
@@ -77,6 +93,7 @@ pub enum SimServeError {
 pub struct ServeStats {
     /// Plant periods stepped.
     pub periods: u64,
+    /// `Reset` commands acted on.
     pub resets: u64,
     /// Lockstep `Drive`s whose seq was not the current one (ignored).
     pub stale_commands: u64,
@@ -244,10 +261,12 @@ impl SimServer {
         })
     }
 
+    /// The counters so far.
     pub fn stats(&self) -> ServeStats {
         self.stats
     }
 
+    /// The rig being served.
     pub fn rig(&self) -> &SimRig {
         &self.rig
     }
