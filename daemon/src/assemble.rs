@@ -7,17 +7,29 @@ use eha_control::reference::{QuasiStep, Reference, TableRef};
 
 use crate::control_loop::LoopParts;
 
+/// Why the loop's parts could not be built from the configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum AssembleError {
+    /// The controller refused its gains or settings.
     #[error("controller `{name}`: {message}")]
-    Controller { name: &'static str, message: String },
+    Controller {
+        /// The controller kind, e.g. `pid`.
+        name: &'static str,
+        /// The controller's reason.
+        message: String,
+    },
+    /// The EKF refused its settings (the reason is given).
     #[error("estimator: {0}")]
     Estimator(String),
+    /// The reference is not usable (the reason is given).
     #[error("reference: {0}")]
     Reference(String),
+    /// The reference table file could not be read.
     #[error("cannot read reference file {path}: {source}")]
     ReferenceFile {
+        /// The file's path.
         path: String,
+        /// The error of reading it.
         #[source]
         source: std::io::Error,
     },

@@ -21,24 +21,35 @@ use tracing_subscriber::util::SubscriberInitExt;
 /// Where log events go.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LogTarget {
+    /// Structured entries on the journal socket, with the level as journal priority.
     Journald,
+    /// Text lines on stderr.
     Terminal,
 }
 
+/// Why logging could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum LoggingError {
+    /// The default level given by the caller is not a level nor valid `EnvFilter`
+    /// directives.
     #[error(
         "log level {value:?} ({source}): expected a level (error, warn, info, debug, trace) or EnvFilter directives"
     )]
     BadLevel {
+        /// The refused level.
         value: String,
+        /// Why `EnvFilter` refused it.
         source: tracing_subscriber::filter::ParseError,
     },
+    /// `RUST_LOG` is set but is not valid `EnvFilter` directives.
     #[error("`RUST_LOG` = {value:?} ({source}): expected a level or EnvFilter directives")]
     BadRustLog {
+        /// The value of `RUST_LOG`.
         value: String,
+        /// Why `EnvFilter` refused it.
         source: tracing_subscriber::filter::ParseError,
     },
+    /// Another global `tracing` subscriber was installed first.
     #[error("a global logger is already installed")]
     AlreadySet,
 }

@@ -24,15 +24,22 @@ pub use sd_notify::NotifyState;
 /// A bad `NOTIFY_SOCKET`, `WATCHDOG_USEC` or `WATCHDOG_PID`, or a socket that does not answer.
 #[derive(Debug, thiserror::Error)]
 pub enum NotifyError {
+    /// An environment variable set by the service manager has a value that cannot be used.
     #[error("`{var}` = {value:?}: expected {expected}")]
     BadVar {
+        /// The variable, e.g. `WATCHDOG_USEC`.
         var: &'static str,
+        /// Its value (lossily converted to UTF-8).
         value: String,
+        /// What the value must look like.
         expected: &'static str,
     },
+    /// The notification socket named by `NOTIFY_SOCKET` could not be connected.
     #[error("cannot connect to the notification socket {addr}: {source}")]
     Connect {
+        /// The socket address (`@name` for an abstract one).
         addr: String,
+        /// The error of `connect`.
         #[source]
         source: io::Error,
     },

@@ -7,10 +7,13 @@ use plotters::prelude::*;
 
 use crate::telemetry::TickRecord;
 
+/// The figure could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
 #[error("cannot draw the plot {path}: {message}")]
 pub struct PlotError {
+    /// The SVG file that was to be written.
     pub path: String,
+    /// What the plotting library reported.
     pub message: String,
 }
 

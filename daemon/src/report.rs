@@ -11,9 +11,13 @@ use crate::telemetry::TickRecord;
 /// Percentiles of a timing series.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Percentiles {
+    /// Median, in the series' unit.
     pub p50: f64,
+    /// 99th percentile, in the series' unit.
     pub p99: f64,
+    /// 99.9th percentile, in the series' unit.
     pub p999: f64,
+    /// Largest value, in the series' unit.
     pub max: f64,
 }
 
@@ -40,6 +44,7 @@ pub struct Tracking {
     pub sqrt_sum_e2: f64,
     /// RMS error [m]: what the thesis calls its "2-norm".
     pub rms: f64,
+    /// Largest tracking error |e| = |r - x| [m].
     pub max_abs_e: f64,
     /// Band used for the settling time [m].
     pub settling_band: f64,
@@ -52,15 +57,20 @@ pub struct Tracking {
     /// max |u| applied, the command written after the supervisor's limits [V]: at most the
     /// saturation limit.
     pub max_abs_u_applied: f64,
+    /// Fraction of the periods (0 to 1) whose command was saturated.
     pub saturated_fraction: f64,
+    /// Periods the figures are computed over.
     pub samples: u64,
 }
 
 /// Loop timing figures of one run (zero in lockstep, where the loop is not timed).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Timing {
+    /// How late each period started after its scheduled time [us].
     pub lateness_us: Percentiles,
+    /// Time the loop spent computing each period [ns].
     pub compute_ns: Percentiles,
+    /// The loop's own counters (overruns, faults and the like).
     pub stats: LoopStats,
 }
 
@@ -89,6 +99,8 @@ pub fn tracking(records: &[TickRecord], resolution: f64) -> Tracking {
     }
 }
 
+/// The loop timing figures of a run: percentiles of the per-period lateness and compute
+/// time, and the loop's counters.
 pub fn timing(records: &[TickRecord], stats: LoopStats) -> Timing {
     Timing {
         lateness_us: Percentiles::of(
@@ -105,9 +117,13 @@ pub fn timing(records: &[TickRecord], stats: LoopStats) -> Timing {
 /// The estimator's health over a run (eha_control's `InnovationStats`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct EstimatorReport {
+    /// Measurements used in an update.
     pub updates: u64,
+    /// Missing (non-finite) measurements, for which the filter only predicted.
     pub missing: u64,
+    /// Measurements rejected by the innovation gate.
     pub gated: u64,
+    /// Steps whose result was not finite or left the velocity envelope (filter restarted).
     pub numerical_faults: u64,
     /// Mean innovation [m].
     pub innovation_mean: f64,
@@ -138,17 +154,22 @@ pub struct StepChange {
     /// Ticks in the window (fewer than [`SWITCH_WINDOW`] when the run or the next switch
     /// comes first).
     pub ticks: usize,
+    /// Median change over the window [V].
     pub median: f64,
+    /// Largest change over the window [V].
     pub max: f64,
 }
 
 /// One controller switch as the recording shows it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SwitchReport {
+    /// Period index of the switch.
     pub tick: u64,
-    /// [s]
+    /// Scheduled time of that period since the start of the run [s].
     pub t: f64,
+    /// Name of the outgoing controller.
     pub from: String,
+    /// Name of the incoming controller.
     pub to: String,
     /// Command jump |u_k - u_{k-1}| at the switch tick [V] (applied commands).
     pub jump: f64,
@@ -222,22 +243,34 @@ pub struct RunSummary {
     pub controllers: Vec<String>,
     /// Every controller switch of the run, in order.
     pub switches: Vec<SwitchReport>,
+    /// The reference the run followed, as a short label.
     pub reference: String,
+    /// How the simulator ran: `lockstep` or `realtime`.
     pub mode: String,
+    /// Control period [s].
     pub period_s: f64,
+    /// Simulated (rig) time the run covered [s].
     pub duration_s: f64,
+    /// Tracking metrics.
     pub tracking: Tracking,
+    /// Loop timing figures.
     pub timing: Timing,
     /// The EKF's innovations: a consistent filter has `nis_mean` about 1.
     pub estimator: EstimatorReport,
+    /// What the operating system granted the loop thread (see [`crate::rt::RtReport`]).
     pub realtime: String,
+    /// Wall-clock duration of the run [s].
     pub wall_time_s: f64,
     /// Simulated seconds per wall second.
     pub speed_vs_realtime: f64,
+    /// Path of the run's CSV recording.
     pub csv: String,
+    /// Path of the run's SVG figure.
     pub plot: String,
     /// The supervisor's trip, if one ended the run.
     pub trip: Option<crate::service::api::Trip>,
+    /// What ended the run early (a trip or a loop fault), in words; `None`: it ran to the
+    /// end.
     pub fault: Option<String>,
 }
 

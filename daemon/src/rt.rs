@@ -12,9 +12,13 @@ use std::io::Write;
 pub struct RtReport {
     /// SCHED_FIFO priority obtained, or why not.
     pub sched_fifo: Result<i32, String>,
+    /// Whether all current and future memory was locked (`mlockall`), or why not.
     pub mlockall: Result<(), String>,
+    /// The CPU the loop thread was pinned to, or why not; `None`: no CPU was asked for.
     pub affinity: Option<Result<usize, String>>,
+    /// The loop thread's timer slack [ns] that was set, or why not.
     pub timer_slack_ns: Result<u64, String>,
+    /// Whether `/dev/cpu_dma_latency` is held at 0 us (no deep C-states), or why not.
     pub cpu_dma_latency: Result<(), String>,
 }
 

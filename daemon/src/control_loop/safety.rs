@@ -15,7 +15,9 @@ pub struct SafetyLane {
 /// Requests the loop has carried out, by count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SafetyAck {
+    /// E-stop requests carried out since start-up.
     pub estop: u64,
+    /// Disarm requests carried out since start-up.
     pub disarm: u64,
 }
 

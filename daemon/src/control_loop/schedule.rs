@@ -12,13 +12,16 @@ use super::bank::{ControllerBank, ControllerId};
 pub struct SwitchAt {
     /// Time of the switch [s] since the start of the run.
     pub t: f64,
+    /// Name of the controller to switch to.
     pub controller: String,
 }
 
 /// A switch the loop makes at the start of tick `tick`, before stepping the controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ScheduledSwitch {
+    /// Period index of the switch: round(T / Ts).
     pub tick: u64,
+    /// The controller switched to.
     pub to: ControllerId,
 }
 
@@ -28,7 +31,9 @@ pub struct ScheduledSwitch {
 pub struct ScheduleError {
     /// The value as given.
     pub value: String,
+    /// What is wrong with it.
     pub problem: String,
+    /// What a value must look like.
     pub expected: String,
 }
 

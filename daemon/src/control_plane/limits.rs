@@ -90,6 +90,7 @@ impl Slots {
         Ok(h)
     }
 
+    /// Frees the slot `h` took (when its connection closes).
     pub fn give_back(&mut self, h: Holder) {
         self.count(h, false);
     }

@@ -8,9 +8,11 @@ use crate::telemetry::TickRecord;
 /// How a column is typed in the JSON schema.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// An integer (`integer` in the schema).
     Integer,
     /// A float; NaN (missing) is `null` in JSON and `NaN` in CSV.
     Number,
+    /// `true` or `false`.
     Bool,
 }
 

@@ -119,6 +119,7 @@ impl CsvSink {
 /// A CSV read back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CsvRead {
+    /// The complete rows, in file order.
     pub records: Vec<TickRecord>,
     /// Set when the file ended in a cut row (a crash while writing), which was skipped:
     /// says where and how much.

@@ -139,6 +139,7 @@ impl McapSink {
 /// A recording's MCAP read back with the mcap crate's reader.
 #[derive(Debug)]
 pub struct McapRecording {
+    /// The decoded tick records, in file order.
     pub records: Vec<TickRecord>,
     /// log_time of every message [ns], in file order.
     pub log_times: Vec<u64>,

@@ -13,28 +13,40 @@ use super::{RecordingError, RecordingMeta, create_new};
 /// Version of the sidecar layout.
 pub const SIDECAR_VERSION: u32 = 1;
 
+/// One column of the CSV as the sidecar describes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Column {
+    /// The header name in the CSV, e.g. `x_true`.
     pub name: String,
     /// "integer", "number" or "bool".
     pub kind: String,
+    /// What the column means, with its unit.
     pub description: String,
 }
 
 /// The sidecar's content.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sidecar {
+    /// Always `eha-recording`: what kind of file this is.
     pub format: String,
+    /// [`SIDECAR_VERSION`] of the writer.
     pub version: u32,
+    /// File name of the CSV, next to the sidecar.
     pub csv: String,
+    /// File name of the MCAP copy, when one is written.
     pub mcap: Option<String>,
+    /// What was recorded: the run's settings (flattened into the top level).
     #[serde(flatten)]
     pub meta: RecordingMeta,
+    /// The CSV's columns, in file order.
     pub columns: Vec<Column>,
     /// False until the recording was finished (flushed and fsynced).
     pub complete: bool,
+    /// Records in the file.
     pub records: u64,
+    /// Period index of the first record; `None`: no records.
     pub first_tick: Option<u64>,
+    /// Period index of the last record; `None`: no records.
     pub last_tick: Option<u64>,
     /// Ticks between the first and the last record that are not in the file (ring overflow).
     pub missing_ticks: u64,
