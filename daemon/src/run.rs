@@ -24,6 +24,7 @@ const RING_CAPACITY: usize = 1 << 14;
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
+    /// The daemon configuration: rig, controllers, reference, backend.
     pub config: Config,
     /// Where the run's files go (created if missing).
     pub out_dir: PathBuf,
@@ -45,34 +46,49 @@ impl RunOptions {
     }
 }
 
+/// Why a run could not be started or finished.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
+    /// The controllers, estimator or reference could not be built from the configuration.
     #[error(transparent)]
     Assemble(#[from] AssembleError),
+    /// A `--switch` is not usable.
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
+    /// The output directory could not be created.
     #[error("cannot create the run directory {path}: {source}")]
     OutDir {
+        /// The directory.
         path: String,
+        /// The error of creating it.
         #[source]
         source: std::io::Error,
     },
+    /// The simulator process could not be started.
     #[error(transparent)]
     Sim(#[from] SimProcessError),
+    /// The rig could not be connected, configured or activated (the reason is given).
     #[error("rig: {0}")]
     Rig(String),
+    /// The configured backend is not available in this build (the reason is given).
     #[error("{0}")]
     Backend(String),
+    /// The telemetry writer failed.
     #[error(transparent)]
     Telemetry(#[from] TelemetryError),
+    /// The loop thread could not be spawned.
     #[error("cannot start the loop thread: {0}")]
     LoopThread(#[source] std::io::Error),
+    /// An output file of the run (summary, report) could not be written.
     #[error("cannot write {path}: {source}")]
     Output {
+        /// The file.
         path: String,
+        /// The error of writing it.
         #[source]
         source: std::io::Error,
     },
+    /// The figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] plot::PlotError),
 }

@@ -13,20 +13,36 @@ pub struct SimProcess {
     program: PathBuf,
 }
 
+/// Why the simulator process could not be started.
 #[derive(Debug, thiserror::Error)]
 pub enum SimProcessError {
+    /// The binary could not be executed (missing, not executable).
     #[error(
         "cannot start the simulator {program}: {source} (build it with `cargo build --bin eha-sim`, or pass --sim-bin)"
     )]
     Spawn {
+        /// The simulator binary.
         program: String,
+        /// The error of spawning it.
         #[source]
         source: std::io::Error,
     },
+    /// The simulator exited before printing its `eha-sim ready` line.
     #[error("the simulator {program} exited before it was ready ({status})")]
-    ExitedEarly { program: String, status: String },
+    ExitedEarly {
+        /// The simulator binary.
+        program: String,
+        /// Its exit status, as text.
+        status: String,
+    },
+    /// The simulator kept running but printed no `eha-sim ready` line in time.
     #[error("the simulator {program} did not report ready within {timeout_ms} ms")]
-    NotReady { program: String, timeout_ms: u64 },
+    NotReady {
+        /// The simulator binary.
+        program: String,
+        /// How long the daemon waited [ms].
+        timeout_ms: u64,
+    },
 }
 
 /// Where `eha-sim` is expected: next to the running executable (cargo puts all workspace

@@ -17,24 +17,31 @@ pub struct TickRecord {
     pub k: u64,
     /// Scheduled time of the period since the start of the run [s].
     pub t: f64,
-    /// Reference and its velocity.
+    /// Reference position [m].
     pub r: f64,
+    /// Reference velocity [m/s].
     pub dr: f64,
     /// Measured position [m] (NaN: missing sample).
     pub y: f64,
     /// Sequence number of the rig sample used.
     pub sample_seq: u64,
-    /// EKF estimate.
+    /// EKF position estimate [m].
     pub x_hat: f64,
+    /// EKF velocity estimate [m/s].
     pub v_hat: f64,
+    /// EKF acceleration estimate [m/s^2].
     pub a_hat: f64,
-    /// True state from the simulator (NaN on a real rig).
+    /// True position from the simulator [m] (NaN on a real rig).
     pub x_true: f64,
+    /// True velocity from the simulator [m/s] (NaN on a real rig).
     pub v_true: f64,
+    /// Simulated pressure in chamber 1 [Pa] (NaN on a real rig).
     pub p1: f64,
+    /// Simulated pressure in chamber 2 [Pa] (NaN on a real rig).
     pub p2: f64,
-    /// Controller output before limits, and the command written [V].
+    /// Controller output before the supervisor's limits [V].
     pub u_raw: f64,
+    /// The pump command written to the rig [V].
     pub u: f64,
     /// Tracking error r - x_true (or r - y on a real rig) [m].
     pub e: f64,
@@ -45,8 +52,10 @@ pub struct TickRecord {
     /// A switch to that controller happened at the start of this tick.
     pub switched: bool,
     /// Wall-clock figures; kept out of the CSV so that lockstep runs are reproducible to the byte.
+    /// How late the period started after its scheduled time [ns].
     #[serde(skip)]
     pub lateness_ns: u64,
+    /// Time the loop spent computing the period [ns].
     #[serde(skip)]
     pub compute_ns: u64,
 }
@@ -54,34 +63,51 @@ pub struct TickRecord {
 /// The records of a run, kept in memory by the writer for the end-of-run report.
 #[derive(Debug, Default, Clone)]
 pub struct Series {
+    /// Every record the writer drained, in period order.
     pub records: Vec<TickRecord>,
 }
 
 /// What the writer did.
 #[derive(Debug)]
 pub struct WriterReport {
+    /// The records, for the report.
     pub series: Series,
+    /// Where the CSV was written.
     pub csv_path: PathBuf,
+    /// Data rows written to the CSV (the header not counted).
     pub rows_written: u64,
 }
 
 /// Errors of the recording side.
 #[derive(Debug, thiserror::Error)]
 pub enum TelemetryError {
+    /// The CSV file or the writer thread could not be created.
     #[error("cannot create recording {path}: {source}")]
     Create {
+        /// The CSV's path.
         path: String,
+        /// The error of creating the file or spawning the thread.
         #[source]
         source: std::io::Error,
     },
+    /// A record could not be written to the CSV.
     #[error("cannot write recording {path}: {source}")]
-    Write { path: String, source: csv::Error },
+    Write {
+        /// The CSV's path.
+        path: String,
+        /// The CSV writer's error.
+        source: csv::Error,
+    },
+    /// The CSV could not be flushed or fsynced at the end of the run.
     #[error("cannot flush recording {path}: {source}")]
     Flush {
+        /// The CSV's path.
         path: String,
+        /// The error of flushing or syncing.
         #[source]
         source: std::io::Error,
     },
+    /// The writer thread panicked; the recording is incomplete.
     #[error("the telemetry writer thread panicked")]
     WriterPanicked,
 }

@@ -77,12 +77,17 @@ impl RecordingMeta {
 /// The files of a finished recording.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RecordingFiles {
+    /// The CSV.
     pub csv: PathBuf,
+    /// The MCAP copy, when one was written.
     pub mcap: Option<PathBuf>,
+    /// The sidecar `NAME.meta.json`.
     pub meta: PathBuf,
+    /// Records in the files.
     pub records: u64,
-    /// Ticks of the first and last record (None: no record).
+    /// Tick of the first record (None: no record).
     pub first_tick: Option<u64>,
+    /// Tick of the last record (None: no record).
     pub last_tick: Option<u64>,
     /// Ticks between first and last that never reached the writer (counted from the gaps in
     /// `k`; the producer's own drop counter should agree).
@@ -92,29 +97,60 @@ pub struct RecordingFiles {
 /// Errors of a recording; every one names its file.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
+    /// A file could not be created (it exists already, a symlink is in the way, or the
+    /// directory is not writable).
     #[error("cannot create recording file {}: {source}", path.display())]
     Create {
+        /// The file.
         path: PathBuf,
+        /// The error of creating it or setting its mode.
         #[source]
         source: std::io::Error,
     },
+    /// A record or the sidecar could not be written.
     #[error("cannot write recording file {}: {message}", path.display())]
-    Write { path: PathBuf, message: String },
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The writer's error, as text.
+        message: String,
+    },
+    /// A file or the directory could not be flushed or fsynced.
     #[error("cannot flush or fsync recording file {}: {source}", path.display())]
     Sync {
+        /// The file or directory.
         path: PathBuf,
+        /// The error of flushing or syncing it.
         #[source]
         source: std::io::Error,
     },
+    /// A recording file could not be read back or parsed.
     #[error("cannot read recording file {}: {message}", path.display())]
-    Read { path: PathBuf, message: String },
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A file was read but is not laid out as an eha recording (wrong header, schema or
+    /// topic).
     #[error("{} is not an eha recording: {message}", path.display())]
-    Format { path: PathBuf, message: String },
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What does not match.
+        message: String,
+    },
+    /// A recording was refused at creation: its path or a metadata value is not usable.
     #[error("recording {}: `{field}` = {value}: expected {expected}", path.display())]
     BadMeta {
+        /// The CSV path asked for.
         path: PathBuf,
+        /// The refused setting, e.g. `period_s`.
         field: &'static str,
+        /// Its value, as text.
         value: String,
+        /// What the field must be instead.
         expected: &'static str,
     },
 }
@@ -184,6 +220,7 @@ pub struct RecordingWriter {
 /// What is left of a recording stopped by a write error ([`RecordingWriter::abort`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AbortedRecording {
+    /// The CSV, kept with the rows it got.
     pub csv: PathBuf,
     /// Whole rows in the CSV.
     pub records_in_file: u64,
@@ -342,10 +379,12 @@ impl RecordingWriter {
         self.sidecar.missing_ticks
     }
 
+    /// Where the CSV is written.
     pub fn csv_path(&self) -> &Path {
         &self.csv_path
     }
 
+    /// Where the MCAP copy is written, when one is.
     pub fn mcap_path(&self) -> Option<&Path> {
         self.mcap_path.as_deref()
     }
