@@ -47,13 +47,17 @@ pub use switching::{SwitchError, SwitchHandle, SwitchPort};
 /// Timing, limits and mode of the loop.
 #[derive(Debug, Clone)]
 pub struct LoopSettings {
+    /// Control period Ts [ns].
     pub period_ns: u64,
     /// Number of periods to run (`u64::MAX`: until stopped).
     pub periods: u64,
     /// What the loop's clock does after an overrun (when the loop keeps time; a rig that
     /// paces the loop is waited for instead, see [`eha_hal::pacing`]).
     pub overrun_policy: OverrunPolicy,
+    /// SCHED_FIFO priority of the loop thread when the loop keeps time
+    /// (`control_loop.priority`).
     pub priority: i32,
+    /// CPU to pin the loop thread to (`control_loop.cpu`); `None`: not pinned.
     pub cpu: Option<usize>,
     /// The supervisor's limits (the command saturation `max_volts` among them).
     pub supervisor: Limits,
@@ -101,6 +105,7 @@ impl LoopSettings {
 pub struct LoopParts {
     /// Every controller the loop may switch to; its active entry runs.
     pub bank: ControllerBank,
+    /// The extended Kalman filter estimating position, velocity and acceleration.
     pub ekf: Ekf,
     /// The reference run from tick 0 (a run of `ehad`); `None`: hold the position until a
     /// reference is set (the service).
@@ -161,15 +166,24 @@ pub struct LoopStats {
 pub enum LoopFault {
     /// A HAL call failed.
     Hal {
+        /// The call that failed.
         during: HalCall,
+        /// What the rig's error said happened.
         kind: ErrorKind,
+        /// Period index of the failure.
         at_tick: u64,
     },
     /// The loop body panicked; the rig was put in the safe state.
-    Panicked { at_tick: u64 },
+    Panicked {
+        /// Period index of the panic.
+        at_tick: u64,
+    },
     /// The supervisor tripped (a run of `ehad` ends there); the trip is in
     /// `LoopOutcome::supervisor`.
-    Tripped { at_tick: u64 },
+    Tripped {
+        /// Period index of the trip.
+        at_tick: u64,
+    },
 }
 
 impl std::fmt::Display for LoopFault {
@@ -193,8 +207,11 @@ impl std::fmt::Display for LoopFault {
 /// The loop's result: the rig comes back so that the caller can shut it down.
 #[derive(Debug)]
 pub struct LoopOutcome<R> {
+    /// The rig, after the final safe-state write.
     pub rig: R,
+    /// The loop's counters.
     pub stats: LoopStats,
+    /// What the operating system granted the loop thread.
     pub rt: RtReport,
     /// Why the run ended early, with its text (formatted after the loop stopped).
     pub fault: Option<(LoopFault, String)>,
