@@ -1,6 +1,6 @@
 //! The HAL conformance suite (`eha_hal::conformance`) on both simulated backends: the
 //! in-process `InProcessRig` and `ShmRig` talking to an `eha-sim` process, in lockstep (the
-//! rig paces). Then the simulator's own period
+//! rig paces) and in real time (the loop keeps time). Then the simulator's own period
 //! semantics, which are facts of this simulator rather than of every backend.
 
 mod common;
@@ -99,8 +99,27 @@ fn shm_rig_in_lockstep_conforms() {
     }
 }
 
-// Not yet run in real time: there `configure` of a freshly started simulator timed out
-// waiting for sample 0 in about 1 of 25 tries (issue 11's note), which needs its own fix.
+#[test]
+fn shm_rig_in_real_time_conforms() {
+    let mut h = Shm {
+        mode: ShmMode::Realtime,
+        sims: Vec::new(),
+    };
+    let report = conformance::run(&mut h);
+    expect_ran(
+        &report,
+        &[
+            "safe_state_on_deactivate",
+            "safe_state_on_shutdown",
+            "rig_pacing",
+            "enable_output",
+            "estop_input",
+        ],
+    );
+    for mut sim in h.sims {
+        assert!(sim.wait_exit(EXIT_TIMEOUT).success());
+    }
+}
 
 fn kind<T: std::fmt::Debug, E: eha_hal::Error>(r: Result<T, E>) -> ErrorKind {
     r.expect_err("expected an error").kind()

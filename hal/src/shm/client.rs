@@ -338,12 +338,13 @@ impl ShmRig {
         }
     }
 
-    /// Waits until the sample `expected` arrives: polls for up to `cfg.spin`, then blocks on
-    /// the wake-up event (polling again after every wake-up), until `cfg.sample_timeout`.
-    fn await_sample(&mut self, expected: u64, skip_others: bool) -> Result<SampleMsg, ShmError> {
+    /// Waits until the sample `expected` (or, with `run`, the first of that run) arrives:
+    /// polls for up to `cfg.spin`, then blocks on the wake-up event (polling again after every
+    /// wake-up), until `cfg.sample_timeout`.
+    fn await_sample(&mut self, expected: u64, run: Option<u32>) -> Result<SampleMsg, ShmError> {
         let deadline = Instant::now() + self.cfg.sample_timeout;
         loop {
-            if let Some(msg) = self.take_sample(expected, skip_others)? {
+            if let Some(msg) = self.take_sample(expected, run)? {
                 return Ok(msg);
             }
             if self.peer_gone.load(Ordering::Acquire) {
@@ -354,13 +355,8 @@ impl ShmRig {
             // Taken apart so the poll can borrow the rest of `self` mutably.
             let listener = &self.sample_wake;
             let mut poll = || {
-                take_sample_from(
-                    &self.sample_sub,
-                    &mut self.stale_samples,
-                    expected,
-                    skip_others,
-                )
-                .transpose()
+                take_sample_from(&self.sample_sub, &mut self.stale_samples, expected, run)
+                    .transpose()
             };
             match self.sample_wait.before_blocking(listener, &mut poll) {
                 Ok(Some(Ok(TakeOutcome::Expected(msg)))) => return Ok(msg),
@@ -392,14 +388,9 @@ impl ShmRig {
     fn take_sample(
         &mut self,
         expected: u64,
-        skip_others: bool,
+        run: Option<u32>,
     ) -> Result<Option<SampleMsg>, ShmError> {
-        match take_sample_from(
-            &self.sample_sub,
-            &mut self.stale_samples,
-            expected,
-            skip_others,
-        )? {
+        match take_sample_from(&self.sample_sub, &mut self.stale_samples, expected, run)? {
             None => Ok(None),
             Some(TakeOutcome::Expected(msg)) => Ok(Some(msg)),
             Some(TakeOutcome::Gap(msg)) => Err(self.resync(expected, msg)),
@@ -523,13 +514,15 @@ enum TakeOutcome {
     Gap(SampleMsg),
 }
 
-/// Takes queued samples until the one `expected` (older ones are dropped and counted, and so
-/// are newer ones if `skip_others`); `Ok(None)` when the queue runs dry first.
+/// Takes queued samples until the one wanted: with `run` (after a reset) the first of that
+/// run, whatever its `seq` (others are dropped and counted); else the one `expected` (older
+/// ones are dropped and counted, a newer one is a gap). `Ok(None)` when the queue runs dry
+/// first.
 fn take_sample_from(
     sub: &Sub<SampleMsg>,
     stale_samples: &mut u64,
     expected: u64,
-    skip_others: bool,
+    run: Option<u32>,
 ) -> Result<Option<TakeOutcome>, ShmError> {
     loop {
         let msg = match sub.receive() {
@@ -543,10 +536,17 @@ fn take_sample_from(
                 });
             }
         };
+        if let Some(run) = run {
+            if msg.run == run {
+                return Ok(Some(TakeOutcome::Expected(msg)));
+            }
+            *stale_samples += 1;
+            continue;
+        }
         if msg.seq == expected {
             return Ok(Some(TakeOutcome::Expected(msg)));
         }
-        if skip_others || msg.seq < expected {
+        if msg.seq < expected {
             *stale_samples += 1;
         } else {
             return Ok(Some(TakeOutcome::Gap(msg)));
@@ -835,7 +835,7 @@ impl RigPacing for ShmRig {
         }
         if self.cfg.mode == ShmMode::Lockstep && self.awaiting {
             let expected = self.current.map_or(0, |c| c.seq + 1);
-            let msg = self.await_sample(expected, false)?;
+            let msg = self.await_sample(expected, None)?;
             self.current = Some(msg);
             self.awaiting = false;
         }
@@ -917,7 +917,8 @@ impl Lifecycle for ShmRig {
         self.latest_truth = None;
         self.pending_truth = None;
         self.send(CommandKind::Reset, 0, 0.0)?;
-        let first = self.await_sample(0, true)?;
+        // The run this reset starts is the one stamped with its serial.
+        let first = self.await_sample(0, Some(self.serial))?;
         self.current = Some(first);
         self.awaiting = false;
         self.last_read = None;
