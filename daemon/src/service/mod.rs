@@ -238,7 +238,10 @@ impl Service {
             crate::backend::connect(&config, &config_path, opts.sim_bin.as_deref())?;
         let crate::backend::Backend::Sim(mut shm) = rig;
         // A dead simulator is noticed within a period by a watcher off the loop thread.
-        let peer = peer_loss::PeerLoss::new(config.backend.sim.on_peer_loss);
+        let peer = peer_loss::PeerLoss::new(
+            config.backend.sim.on_peer_loss,
+            Duration::from_secs_f64(config.period()),
+        );
         let instance = config.backend.sim.instance.clone();
         let on_gone = {
             let peer = peer.clone();

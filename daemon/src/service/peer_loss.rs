@@ -5,21 +5,28 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
+use std::time::Duration;
 
 use eha_config::PeerLossPolicy;
 
 #[derive(Debug)]
 pub(crate) struct PeerLoss {
     policy: PeerLossPolicy,
+    /// How long the loop gets to see the loss (and trip) before the service is stopped.
+    grace: Duration,
     lost: AtomicBool,
     /// The service's stop flag, once the service exists.
     stop: OnceLock<Arc<AtomicBool>>,
 }
 
 impl PeerLoss {
-    pub fn new(policy: PeerLossPolicy) -> Arc<PeerLoss> {
+    /// `period`: the loop's period; the loop gets 20 of them (5 to 200 ms) to trip on the
+    /// loss before `exit` stops the service, or a stop that wins the race would end the loop
+    /// between two reads with no trip recorded.
+    pub fn new(policy: PeerLossPolicy, period: Duration) -> Arc<PeerLoss> {
         Arc::new(PeerLoss {
             policy,
+            grace: (period * 20).clamp(Duration::from_millis(5), Duration::from_millis(200)),
             lost: AtomicBool::new(false),
             stop: OnceLock::new(),
         })
@@ -39,6 +46,11 @@ impl PeerLoss {
                 "the simulator of instance {instance} is gone: the rig trips (backend error) \
                  and stays in fault (on_peer_loss = \"fault\")"
             ),
+        }
+        if self.policy == PeerLossPolicy::Exit {
+            // On the watcher thread, which has nothing else to do: the loop reads the flag
+            // raised before this call at its next period and trips.
+            std::thread::sleep(self.grace);
         }
         self.stop_if_exiting();
     }
