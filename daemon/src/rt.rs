@@ -148,42 +148,6 @@ pub fn prepare_thread(priority: Option<i32>, cpu: Option<usize>, report: &mut Rt
     };
 }
 
-/// CLOCK_MONOTONIC in nanoseconds.
-#[inline]
-pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Sleeps until the absolute CLOCK_MONOTONIC time `deadline_ns`; never sleeps relative, so
-/// wake-up errors do not accumulate.
-#[inline]
-pub fn sleep_until_ns(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    loop {
-        // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let rc = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if rc != libc::EINTR {
-            return;
-        }
-    }
-}
-
 /// Pins a process or thread (`pid` 0: the calling thread) to one CPU.
 pub fn pin_to_cpu(pid: libc::pid_t, cpu: usize) -> Result<usize, String> {
     if cpu >= 8 * std::mem::size_of::<libc::cpu_set_t>() {
